@@ -1,0 +1,27 @@
+"""The command-line interface: a thin typer layer over the library.
+
+Each command module registers itself on :data:`relplan.cli.app.app` when imported.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from relplan.cli.app import app
+
+COMMANDS = ["validate"]
+
+for _name in COMMANDS:
+    importlib.import_module(f"relplan.cli.{_name}")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        sys.exit(130)
+
+
+__all__ = ["app", "main"]

@@ -1,0 +1,47 @@
+"""Helpers the commands share: loading a domain with diagnostics printed, grounding."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from relplan.cli.app import err
+from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundingError, GroundTask, ground
+from relplan.lang import ast as A
+from relplan.lang.diagnostics import render
+from relplan.lang.load import LoadResult, load_file
+
+
+def print_diagnostics(result: LoadResult, warnings: bool = True) -> None:
+    for d in result.diagnostics:
+        if d.is_error or warnings:
+            err.print(render(d, result.sources.get(d.span.file)), markup=False, highlight=False)
+
+
+def load_or_exit(path: Path, warnings: bool = False) -> A.Domain:
+    """Load and check a domain; on errors print them and exit 1."""
+    result = load_file(path)
+    if not result.ok:
+        print_diagnostics(result)
+        raise typer.Exit(1)
+    if warnings:
+        print_diagnostics(result)
+    assert result.domain is not None
+    return result.domain
+
+
+def ground_or_exit(path: Path, max_groundings: int = DEFAULT_MAX_GROUNDINGS) -> GroundTask:
+    domain = load_or_exit(path)
+    try:
+        return ground(domain, max_groundings)
+    except GroundingError as exc:
+        err.print(render(exc.diagnostic, _source(exc.diagnostic.span.file)), markup=False)
+        raise typer.Exit(1) from None
+
+
+def _source(file: str) -> str | None:
+    try:
+        return Path(file).read_text("utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None

@@ -1,0 +1,427 @@
+"""Domain -> :class:`GroundTask` (the translation step, kept apart from search).
+
+1. Types: each variable ranges over the objects of its type (untyped: all objects),
+   narrowed by the argument types of the positive preconditions that mention it.
+2. Static predicates (in no rule's effects) are evaluated here, from the start state.
+3. Relaxed reachability from the start state (negative preconditions ignored, every
+   outcome taken): facts and rule instances that can never occur are dropped.
+4. Substitutions are found by joining the positive preconditions against the reachable
+   facts (static literals first), never by a full cross product; pairwise distinct.
+
+Before any enumeration each rule's instance count is bounded (product of its variable
+domains); above ``max_groundings`` a :class:`GroundingError` names the rule and domains.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections import defaultdict
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from relplan.lang import ast as A
+from relplan.lang.check import TypeTable, option_value
+from relplan.lang.diagnostics import Diagnostic, error
+from relplan.ground.task import (
+    WAIT_NAME,
+    Conjunction,
+    Effect,
+    GroundRule,
+    GroundTask,
+    Options,
+    RewardTerm,
+    fact_text,
+)
+
+DEFAULT_MAX_GROUNDINGS = 10**7
+
+# A fact key: (terminate?, predicate, args)
+Key = tuple[bool, str, tuple[str, ...]]
+
+
+class GroundingError(Exception):
+    """Grounding cannot proceed; ``diagnostic`` says why, where and what to do."""
+
+    def __init__(self, diagnostic: Diagnostic):
+        self.diagnostic = diagnostic
+        super().__init__(diagnostic.headline())
+
+
+@dataclass
+class _Rule:
+    """A rule or condition prepared for grounding."""
+
+    name: str
+    source: A.Rule | A.Condition
+    variables: list[str]
+    domains: dict[str, list[str]]
+    positive: list[A.Literal]
+    negative: list[A.Literal]
+    outcomes: tuple[A.Outcome, ...]
+    probabilities: tuple[float, ...]
+
+
+def domain_hash(domain: A.Domain) -> str:
+    """A content hash of the domain's logic: the same rules give the same hash wherever
+    and however the files are laid out (spans, file names and comments aside)."""
+    data = A.structure(domain)
+    data.pop("files", None)
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def options_of(domain: A.Domain) -> Options:
+    opts = {s.name: option_value(s) for s in domain.options}
+    rew = {s.name: option_value(s) for s in domain.rewards}
+    return Options(
+        wait=bool(opts.get("wait", True)),
+        discount=float(opts.get("discount", 1.0)),
+        horizon=int(opts.get("horizon", 100)),
+        max_chaining=int(opts.get("max_chaining", 100)),
+        goal_reward=float(rew.get("goal", 1.0)),
+        step_cost=float(rew.get("step_cost", 0.0)),
+        time_cost=float(rew.get("time_cost", 0.0)),
+        dead_end_cost=float(rew.get("dead_end", 0.0)),
+    )
+
+
+class Grounder:
+    def __init__(self, domain: A.Domain, max_groundings: int = DEFAULT_MAX_GROUNDINGS):
+        self.domain = domain
+        self.max_groundings = max_groundings
+        self.types = TypeTable(domain.types)
+        self.object_names = [o.name for o in domain.objects]
+        self.object_order = {n: i for i, n in enumerate(self.object_names)}
+        self.objects_of: dict[str, list[str]] = defaultdict(list)
+        for o in domain.objects:
+            for t in self.types.ancestors(o.type):
+                self.objects_of[t].append(o.name)
+        self.objects_of[A.ROOT_TYPE] = list(self.object_names)
+        self.preds = {p.name: p for p in domain.predicates}
+        self.pred_order = {p.name: i for i, p in enumerate(domain.predicates)}
+        rules = (*domain.decision_rules, *domain.world_rules)
+        self.dynamic = {
+            lit.predicate
+            for r in rules
+            for out in r.outcomes
+            for lit in out.literals
+            if not lit.terminate
+        } | {p.name for p in domain.activities}
+        self.static_true: set[Key] = set()
+        for lit in domain.start:
+            if lit.predicate not in self.dynamic:
+                self.static_true.add(self._key(lit, {}))
+
+    # -- helpers ----------------------------------------------------------------------
+    def _key(self, lit: A.Literal, sub: dict[str, str]) -> Key:
+        return (lit.terminate, lit.predicate, tuple(sub.get(a, a) for a in lit.args))
+
+    def is_static(self, lit: A.Literal) -> bool:
+        return not lit.terminate and lit.predicate not in self.dynamic
+
+    def prepare(self, name: str, source: A.Rule | A.Condition, lits, outcomes, probs) -> _Rule:
+        variables = [v.name for v in source.variables]
+        domains: dict[str, list[str]] = {}
+        for v in source.variables:
+            allowed = set(self.objects_of.get(v.type or A.ROOT_TYPE, []))
+            for lit in lits:
+                if lit.negated:
+                    continue
+                arg_types = self._arg_types(lit)
+                for a, t in zip(lit.args, arg_types):
+                    if a == v.name:
+                        allowed &= set(self.objects_of.get(t, []))
+            domains[v.name] = [o for o in self.object_names if o in allowed]
+        return _Rule(
+            name=name,
+            source=source,
+            variables=variables,
+            domains=domains,
+            positive=[lit for lit in lits if not lit.negated],
+            negative=[lit for lit in lits if lit.negated],
+            outcomes=outcomes,
+            probabilities=probs,
+        )
+
+    def _arg_types(self, lit: A.Literal) -> tuple[str, ...]:
+        decl = self.preds.get(lit.predicate)
+        return decl.arg_types if decl else ()
+
+    def check_size(self, r: _Rule) -> None:
+        estimate = math.prod(len(r.domains[v]) for v in r.variables) if r.variables else 1
+        if estimate > self.max_groundings:
+            shown = ", ".join(f"{v}: {len(r.domains[v])} objects" for v in r.variables)
+            raise GroundingError(
+                error(
+                    "RP301",
+                    f"rule `{r.name}` could have up to {estimate:,} ground instances "
+                    f"(limit {self.max_groundings:,}); its variables range over {shown}",
+                    r.source.span,
+                    "give its variables narrower types, add preconditions that bind them, "
+                    "or raise the limit with --max-groundings",
+                )
+            )
+
+    def substitutions(self, r: _Rule, facts: dict[str, set[tuple[str, ...]]]) -> Iterator[dict[str, str]]:
+        """Every pairwise-distinct substitution whose positive preconditions are in ``facts``
+        (static ones in the start state), in a fixed order."""
+        var_set = set(r.variables)
+        domain_sets = {v: set(d) for v, d in r.domains.items()}
+        # Static literals first (cheap and selective), then by how many arguments are constants.
+        ordered = sorted(
+            r.positive,
+            key=lambda lit: (not self.is_static(lit), -sum(a not in var_set for a in lit.args)),
+        )
+
+        def table(lit: A.Literal) -> set[tuple[str, ...]]:
+            if self.is_static(lit):
+                return {k[2] for k in self.static_true if k[1] == lit.predicate and not k[0]}
+            return facts.get(("T:" if lit.terminate else "") + lit.predicate, set())
+
+        tables = [table(lit) for lit in ordered]
+
+        def extend(i: int, sub: dict[str, str]) -> Iterator[dict[str, str]]:
+            if i == len(ordered):
+                yield from fill(sub)
+                return
+            lit = ordered[i]
+            used = set(sub.values())
+            for args in tables[i]:
+                new = dict(sub)
+                ok = True
+                for a, o in zip(lit.args, args):
+                    if a in var_set:
+                        bound = new.get(a)
+                        if bound is None:
+                            if o in used or o not in domain_sets[a]:
+                                ok = False
+                                break
+                            new[a] = o
+                            used = used | {o}
+                        elif bound != o:
+                            ok = False
+                            break
+                    elif a != o:
+                        ok = False
+                        break
+                if ok:
+                    yield from extend(i + 1, new)
+                used = set(sub.values())
+
+        def fill(sub: dict[str, str]) -> Iterator[dict[str, str]]:
+            free = [v for v in r.variables if v not in sub]
+            if not free:
+                yield sub
+                return
+            v, used = free[0], set(sub.values())
+            for o in r.domains[v]:
+                if o not in used:
+                    yield from fill({**sub, v: o})
+
+        results = list(extend(0, {}))
+        order = self.object_order
+        results.sort(key=lambda s: tuple(order[s[v]] for v in r.variables))
+        return iter(results)
+
+    def static_ok(self, r: _Rule, sub: dict[str, str]) -> bool:
+        for lit in r.negative:
+            if self.is_static(lit) and self._key(lit, sub) in self.static_true:
+                return False
+        return True
+
+    # -- the pipeline -------------------------------------------------------------------
+    def ground(self) -> GroundTask:
+        d = self.domain
+        rules: list[tuple[str, _Rule]] = []
+        for r in d.decision_rules:
+            rules.append(("decision", self.prepare(r.name or "?", r, r.preconditions, r.outcomes, r.outcome_probabilities())))
+        for r in d.world_rules:
+            name = r.name or f"rule@{r.span.line}"
+            rules.append(("world", self.prepare(name, r, r.preconditions, r.outcomes, r.outcome_probabilities())))
+        for _, r in rules:
+            self.check_size(r)
+
+        # Relaxed reachability.
+        reach: set[Key] = set()
+        start_timers: list[tuple[Key, float]] = []
+        for lit in d.start:
+            if self.is_static(lit):
+                continue
+            k = self._key(lit, {})
+            reach.add(k)
+            if lit.duration is not None:
+                start_timers.append((k, lit.duration))
+                reach.add((True, lit.predicate, k[2]))
+        while True:
+            tables = _tables(reach)
+            new: set[Key] = set()
+            for _, r in rules:
+                for sub in self.substitutions(r, tables):
+                    if not self.static_ok(r, sub):
+                        continue
+                    for out in r.outcomes:
+                        for lit in out.literals:
+                            if lit.negated:
+                                continue
+                            k = self._key(lit, sub)
+                            if k not in reach:
+                                new.add(k)
+                            if lit.duration is not None:
+                                tk = (True, lit.predicate, k[2])
+                                if tk not in reach:
+                                    new.add(tk)
+            if not new:
+                break
+            reach |= new
+
+        keys = sorted(reach, key=self._fact_sort_key)
+        index = {k: i for i, k in enumerate(keys)}
+        tables = _tables(reach)
+        facts = tuple(fact_text(k[1], k[2], k[0]) for k in keys)
+
+        decisions: list[GroundRule] = []
+        if options_of(d).wait:
+            decisions.append(
+                GroundRule(0, WAIT_NAME, (), (), (), (Effect(),), (1.0,), is_wait=True)
+            )
+        world: list[GroundRule] = []
+        for kind, r in rules:
+            target = decisions if kind == "decision" else world
+            for sub in self.substitutions(r, tables):
+                if not self.static_ok(r, sub):
+                    continue
+                pre_pos = tuple(index[self._key(lit, sub)] for lit in r.positive if not self.is_static(lit))
+                pre_neg = tuple(
+                    sorted(
+                        {
+                            index[k]
+                            for lit in r.negative
+                            if not self.is_static(lit)
+                            for k in [self._key(lit, sub)]
+                            if k in index
+                        }
+                    )
+                )
+                outcomes = tuple(self.effect(out, sub, index, tables) for out in r.outcomes)
+                args = tuple(sub[v] for v in r.variables)
+                target.append(
+                    GroundRule(len(target), r.name, args, pre_pos, pre_neg, outcomes, r.probabilities)
+                )
+
+        terminates = {
+            index[k]: index[(True, k[1], k[2])]
+            for k in keys
+            if not k[0] and k[1] in self.preds and self.preds[k[1]].activity and (True, k[1], k[2]) in index
+        }
+        goal, goal_reachable = self.goal(index)
+        deadends = self.conditions(d.deadends, index, tables, "deadend")
+        reward_terms = tuple(
+            RewardTerm(t.value, self.conditions((t.condition,), index, tables, "reward"))
+            for t in d.reward_terms
+        )
+        init = tuple(sorted(index[self._key(lit, {})] for lit in d.start if not self.is_static(lit)))
+        init_timers = tuple(sorted((index[k], float(dur)) for k, dur in start_timers))
+        return GroundTask(
+            name=d.name,
+            problem=d.problem,
+            domain_hash=domain_hash(d),
+            objects=tuple(self.object_names),
+            facts=facts,
+            init=init,
+            init_timers=init_timers,
+            decisions=tuple(decisions),
+            world_rules=tuple(world),
+            goal=goal,
+            goal_reachable=goal_reachable,
+            deadends=deadends,
+            reward_terms=reward_terms,
+            options=options_of(d),
+            terminates=terminates,
+            fact_index={f: i for i, f in enumerate(facts)},
+        )
+
+    def _fact_sort_key(self, k: Key) -> tuple:
+        return (
+            self.pred_order.get(k[1], len(self.pred_order)),
+            k[0],
+            tuple(self.object_order.get(a, -1) for a in k[2]),
+        )
+
+    def effect(self, out: A.Outcome, sub, index, tables) -> Effect:
+        adds: list[int] = []
+        deletes: set[int] = set()
+        starts: list[tuple[int, float]] = []
+        for lit in out.literals:
+            if lit.negated:
+                if A.WILDCARD in lit.args:
+                    pattern = tuple(sub.get(a, a) for a in lit.args)
+                    name = ("T:" if lit.terminate else "") + lit.predicate
+                    for args in tables.get(name, ()):
+                        if all(p == A.WILDCARD or p == a for p, a in zip(pattern, args)):
+                            deletes.add(index[(lit.terminate, lit.predicate, args)])
+                else:
+                    k = self._key(lit, sub)
+                    if k in index:
+                        deletes.add(index[k])
+            elif lit.duration is not None:
+                starts.append((index[self._key(lit, sub)], float(lit.duration)))
+            else:
+                i = index[self._key(lit, sub)]
+                if i not in adds:
+                    adds.append(i)
+        started = {f for f, _ in starts}
+        return Effect(
+            adds=tuple(sorted(set(adds) - started)),
+            deletes=tuple(sorted(deletes)),
+            starts=tuple(sorted(dict(starts).items())),
+        )
+
+    def goal(self, index) -> tuple[Conjunction, bool]:
+        pos: list[int] = []
+        neg: list[int] = []
+        reachable = True
+        for lit in self.domain.goal:
+            k = self._key(lit, {})
+            if self.is_static(lit):
+                if (k in self.static_true) == lit.negated:
+                    reachable = False
+                continue
+            if lit.negated:
+                if k in index:
+                    neg.append(index[k])
+            elif k in index:
+                pos.append(index[k])
+            else:
+                reachable = False
+        return Conjunction(tuple(sorted(set(pos))), tuple(sorted(set(neg)))), reachable
+
+    def conditions(self, conds, index, tables, what: str) -> tuple[Conjunction, ...]:
+        out: set[Conjunction] = set()
+        for c in conds:
+            r = self.prepare(c.name or what, c, c.literals, (), ())
+            self.check_size(r)
+            for sub in self.substitutions(r, tables):
+                if not self.static_ok(r, sub):
+                    continue
+                pos = tuple(sorted({index[self._key(lit, sub)] for lit in r.positive if not self.is_static(lit)}))
+                neg = tuple(
+                    sorted(
+                        {index[k] for lit in r.negative if not self.is_static(lit) for k in [self._key(lit, sub)] if k in index}
+                    )
+                )
+                out.add(Conjunction(pos, neg))
+        return tuple(sorted(out, key=lambda c: (c.pos, c.neg)))
+
+
+def _tables(keys: set[Key]) -> dict[str, set[tuple[str, ...]]]:
+    t: dict[str, set[tuple[str, ...]]] = defaultdict(set)
+    for term, pred, args in keys:
+        t[("T:" if term else "") + pred].add(args)
+    return t
+
+
+def ground(domain: A.Domain, max_groundings: int = DEFAULT_MAX_GROUNDINGS) -> GroundTask:
+    """Ground a checked domain. Raises :class:`GroundingError` past ``max_groundings``."""
+    return Grounder(domain, max_groundings).ground()

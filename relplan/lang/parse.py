@@ -1,0 +1,383 @@
+"""Text -> :class:`RulesFile`: the Lark LALR parser and the one transformer into the AST.
+
+The parser is built once per process (construction is the slow part) from the grammar
+shipped inside the package. Lark's exceptions never escape: they become diagnostics in
+plain words (what was expected, what was found) inside a :class:`RulesError`.
+"""
+
+from __future__ import annotations
+
+import functools
+from importlib import resources
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, Tree, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+
+from relplan.lang import ast as A
+from relplan.lang.diagnostics import Diagnostic, RulesError, error
+
+MAX_SOURCE_BYTES = 16 * 1024 * 1024
+
+_TERMINAL_WORDS = {
+    "NAME": "a name",
+    "NUMBER": "a number",
+    "STRING": 'a quoted path like "other.rules"',
+    "NEGATION": "`!`",
+    "LPAR": "`(`",
+    "RPAR": "`)`",
+    "LBRACE": "`{`",
+    "RBRACE": "`}`",
+    "LSQB": "`[`",
+    "RSQB": "`]`",
+    "COLON": "`:`",
+    "COMMA": "`,`",
+    "EQUAL": "`=`",
+    "$END": "the end of the file",
+}
+
+
+def grammar_text() -> str:
+    """The grammar, from the installed package or, in a source checkout, from grammar/."""
+    try:
+        return (resources.files("relplan") / "grammar" / "relplan.lark").read_text("utf-8")
+    except (FileNotFoundError, OSError):
+        repo = Path(__file__).resolve().parents[2] / "grammar" / "relplan.lark"
+        return repo.read_text("utf-8")
+
+
+@functools.lru_cache(maxsize=1)
+def parser() -> Lark:
+    return Lark(
+        grammar_text(),
+        parser="lalr",
+        lexer="contextual",
+        propagate_positions=True,
+        maybe_placeholders=True,
+    )
+
+
+def _span(meta_or_token: object, file: str) -> A.Span:
+    m = meta_or_token
+    if getattr(m, "empty", False):
+        return A.Span(file=file)
+    return A.Span(
+        file=file,
+        line=getattr(m, "line", 0) or 0,
+        column=getattr(m, "column", 0) or 0,
+        end_line=getattr(m, "end_line", 0) or 0,
+        end_column=getattr(m, "end_column", 0) or 0,
+    )
+
+
+class _ToAst(Transformer):
+    """Lark tree -> AST nodes. Each method builds exactly one kind of node."""
+
+    def __init__(self, file: str):
+        super().__init__()
+        self.file = file
+        self.problems: list[Diagnostic] = []
+
+    def _s(self, meta: object) -> A.Span:
+        return _span(meta, self.file)
+
+    def _number(self, tok: Token) -> float:
+        return float(tok)
+
+    @v_args(meta=True)
+    def start(self, meta, items):
+        return A.RulesFile(span=self._s(meta), file=self.file, items=tuple(items))
+
+    @v_args(meta=True)
+    def domain_decl(self, meta, ch):
+        return A.DomainName(span=self._s(meta), name=str(ch[0]))
+
+    @v_args(meta=True)
+    def problem_decl(self, meta, ch):
+        return A.ProblemName(span=self._s(meta), name=str(ch[0]))
+
+    @v_args(meta=True)
+    def include(self, meta, ch):
+        return A.Include(span=self._s(meta), path=str(ch[0])[1:-1])
+
+    @v_args(meta=True)
+    def types_block(self, meta, ch):
+        return A.TypesBlock(span=self._s(meta), types=tuple(t for group in ch for t in group))
+
+    def type_decl(self, ch):
+        *names, parent = ch
+        return [
+            A.TypeDecl(span=_span(n, self.file), name=str(n), parent=str(parent) if parent else None)
+            for n in names
+        ]
+
+    @v_args(meta=True)
+    def objects_block(self, meta, ch):
+        return A.ObjectsBlock(span=self._s(meta), objects=tuple(o for group in ch for o in group))
+
+    def object_decl(self, ch):
+        *names, typ = ch
+        return [A.ObjectDecl(span=_span(n, self.file), name=str(n), type=str(typ)) for n in names]
+
+    @v_args(meta=True)
+    def predicates_block(self, meta, ch):
+        return A.PredicatesBlock(span=self._s(meta), kind="predicates", predicates=tuple(ch))
+
+    @v_args(meta=True)
+    def activities_block(self, meta, ch):
+        preds = tuple(p.model_copy(update={"activity": True}) for p in ch)
+        return A.PredicatesBlock(span=self._s(meta), kind="activities", predicates=preds)
+
+    @v_args(meta=True)
+    def signature(self, meta, ch):
+        return A.PredicateDecl(
+            span=self._s(meta), name=str(ch[0]), arg_types=tuple(str(t) for t in ch[1:])
+        )
+
+    @v_args(meta=True)
+    def options_block(self, meta, ch):
+        return A.OptionsBlock(span=self._s(meta), settings=tuple(ch))
+
+    @v_args(meta=True)
+    def rewards_block(self, meta, ch):
+        settings = tuple(c for c in ch if isinstance(c, A.Setting))
+        terms = tuple(c for c in ch if isinstance(c, A.RewardTerm))
+        return A.RewardsBlock(span=self._s(meta), settings=settings, terms=terms)
+
+    @v_args(meta=True)
+    def setting(self, meta, ch):
+        return A.Setting(span=self._s(meta), name=str(ch[0]), value=ch[1])
+
+    def number(self, ch):
+        return self._number(ch[0])
+
+    def word(self, ch):
+        return str(ch[0])
+
+    @v_args(meta=True)
+    def reward_term(self, meta, ch):
+        return A.RewardTerm(span=self._s(meta), value=self._number(ch[0]), condition=ch[1])
+
+    @v_args(meta=True)
+    def decision_rule(self, meta, ch):
+        body = ch[1]
+        rule = A.Rule(span=self._s(meta), kind="decision", name=str(ch[0]), **body)
+        return A.RuleItem(span=rule.span, rule=rule)
+
+    @v_args(meta=True)
+    def world_rule(self, meta, ch):
+        name, body = ch
+        rule = A.Rule(span=self._s(meta), kind="world", name=str(name) if name else None, **body)
+        return A.RuleItem(span=rule.span, rule=rule)
+
+    def rule_body(self, ch):
+        variables, pre, *rest = ch
+        probs = rest[-1] if rest and (rest[-1] is None or isinstance(rest[-1], tuple)) else None
+        outcomes = [r for r in rest if isinstance(r, A.Outcome)]
+        return {
+            "variables": variables or (),
+            "preconditions": pre[1],
+            "outcomes": tuple(outcomes),
+            "probabilities": probs,
+        }
+
+    @v_args(meta=True)
+    def outcome(self, meta, ch):
+        return A.Outcome(span=self._s(meta), literals=ch[0][1])
+
+    def probabilities(self, ch):
+        return tuple(self._number(t) for t in ch)
+
+    def variables(self, ch):
+        return tuple(v for v in ch if v is not None)
+
+    @v_args(meta=True)
+    def variable(self, meta, ch):
+        name, typ = ch
+        return A.Variable(span=self._s(meta), name=str(name), type=str(typ) if typ else None)
+
+    @v_args(meta=True)
+    def start_block(self, meta, ch):
+        return A.StartBlock(span=self._s(meta), literals=ch[0][1])
+
+    @v_args(meta=True)
+    def goal_block(self, meta, ch):
+        return A.GoalBlock(span=self._s(meta), literals=ch[0][1])
+
+    @v_args(meta=True)
+    def deadend_block(self, meta, ch):
+        name, body = ch
+        cond = body.model_copy(update={"name": str(name) if name else None})
+        return A.DeadEndBlock(span=self._s(meta), condition=cond)
+
+    @v_args(meta=True)
+    def condition_body(self, meta, ch):
+        variables, lits = ch
+        return A.Condition(span=self._s(meta), variables=variables or (), literals=lits[1])
+
+    @v_args(meta=True)
+    def literal_set(self, meta, ch):
+        return ("set", tuple(ch))
+
+    @v_args(meta=True)
+    def literal(self, meta, ch):
+        *words, neg, dur = ch
+        head = str(words[0])
+        args = tuple(str(w) for w in words[1:])
+        terminate = head == A.TERMINATE
+        if terminate:
+            if not args:
+                self.problems.append(
+                    error(
+                        "RP013",
+                        "`(Terminate)` names no activity",
+                        self._s(meta),
+                        "write `(Terminate activity args...)`, e.g. `(Terminate grasping X Y)`",
+                    )
+                )
+                head, args = A.TERMINATE, ()
+            else:
+                head, args = args[0], args[1:]
+        return A.Literal(
+            span=self._s(meta),
+            predicate=head,
+            args=args,
+            negated=neg is not None,
+            duration=dur,
+            terminate=terminate,
+        )
+
+    def duration(self, ch):
+        return self._number(ch[0])
+
+
+def _describe_token(tok: Token | None) -> str:
+    if tok is None or tok.type == "$END":
+        return "the end of the file"
+    text = str(tok)
+    if len(text) > 30:
+        text = text[:30] + "..."
+    return f"`{text}`"
+
+
+def _expected_words(expected: set[str] | frozenset[str]) -> str:
+    p = parser()
+    words = []
+    for name in sorted(expected):
+        if name in _TERMINAL_WORDS:
+            words.append(_TERMINAL_WORDS[name])
+            continue
+        try:
+            pattern = p.get_terminal(name).pattern
+            value = pattern.value
+        except (KeyError, AttributeError):
+            value = name
+        if getattr(pattern, "type", "") == "str":
+            words.append(f"`{value}`")
+        else:
+            words.append(name.lower())
+    words = sorted(set(words))
+    if len(words) > 8:
+        words = words[:8] + ["..."]
+    return ", ".join(words)
+
+
+_SYNTAX_HINTS = {
+    "RPAR": "a literal is closed with `)`; check for a missing bracket just before this point",
+    "RBRACE": "a block is closed with `}`; check for a missing brace before this point",
+}
+
+
+def _syntax_diagnostic(exc: UnexpectedInput, file: str, text: str) -> Diagnostic:
+    line = getattr(exc, "line", 0) or 0
+    col = getattr(exc, "column", 0) or 0
+    if isinstance(exc, UnexpectedToken):
+        tok = exc.token
+        found = _describe_token(tok)
+        expected = _expected_words(exc.expected)
+        end_col = col + max(1, len(str(tok))) if tok is not None and tok.type != "$END" else col + 1
+        if tok is not None and tok.type == "$END":
+            line, col = _end_position(text)
+            end_col = col + 1
+            code = "RP012"
+            msg = f"the file ended too early: expected {expected}"
+            hint = "a block or literal is not closed; count the `{`/`}` and `(`/`)` pairs"
+        else:
+            code = "RP010"
+            msg = f"expected {expected}, found {found}"
+            hint = next(
+                (h for k, h in _SYNTAX_HINTS.items() if k in exc.expected),
+                "see docs/language.md for the shape of each section",
+            )
+        span = A.Span(file=file, line=line, column=col, end_line=line, end_column=end_col)
+        return error(code, msg, span, hint)
+    if isinstance(exc, UnexpectedCharacters):
+        ch = text[exc.pos_in_stream] if 0 <= exc.pos_in_stream < len(text) else "?"
+        span = A.Span(file=file, line=line, column=col, end_line=line, end_column=col + 1)
+        allowed = _expected_words(exc.allowed) if exc.allowed else "a name or a bracket"
+        return error(
+            "RP011",
+            f"unexpected character {ch!r}: expected {allowed}",
+            span,
+            "names use letters, digits, `_` and `-` and start with a letter or `_`; "
+            "comments start with `#`",
+        )
+    if isinstance(exc, UnexpectedEOF):
+        line, col = _end_position(text)
+        span = A.Span(file=file, line=line, column=col, end_line=line, end_column=col + 1)
+        return error("RP012", "the file ended too early", span, "a block is not closed")
+    span = A.Span(file=file, line=line, column=col, end_line=line, end_column=col + 1)
+    return error("RP010", f"syntax error: {exc}", span)
+
+
+def _end_position(text: str) -> tuple[int, int]:
+    lines = text.split("\n")
+    return len(lines), len(lines[-1]) + 1
+
+
+def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
+    """Parse one file's text into a :class:`RulesFile` (syntax only; includes unresolved).
+
+    Raises :class:`RulesError` with diagnostic RP010/RP011/RP012 on a syntax error.
+    """
+    if len(text) > MAX_SOURCE_BYTES:
+        raise RulesError(
+            [
+                error(
+                    "RP003",
+                    f"file is too large to be a rules file ({len(text) / 2**20:.1f} MiB, "
+                    f"limit {MAX_SOURCE_BYTES // 2**20} MiB)",
+                    A.Span(file=file),
+                    "generate a smaller instance, or split it with `include`",
+                )
+            ]
+        )
+    if "\x00" in text:
+        pos = text.index("\x00")
+        line = text.count("\n", 0, pos) + 1
+        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        raise RulesError(
+            [
+                error(
+                    "RP002",
+                    "the file contains NUL bytes: it looks like a binary file, not a rules file",
+                    A.Span(file=file, line=line, column=col, end_line=line, end_column=col + 1),
+                    "pass the .rules text file",
+                )
+            ]
+        )
+    try:
+        tree = parser().parse(text)
+    except UnexpectedInput as exc:
+        raise RulesError([_syntax_diagnostic(exc, file, text)]) from None
+    transformer = _ToAst(file)
+    result = transformer.transform(tree)
+    if transformer.problems:
+        raise RulesError(transformer.problems)
+    assert isinstance(result, A.RulesFile)
+    return result
+
+
+def tree_of(text: str) -> Tree:
+    """The raw Lark tree (for debugging and the grammar's own tests)."""
+    return parser().parse(text)

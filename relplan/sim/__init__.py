@@ -1,0 +1,1 @@
+"""Simulators: the reference interpreter (the oracle) and the fast batched engine."""
