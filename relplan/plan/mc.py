@@ -1,0 +1,279 @@
+"""`mc`: the thesis's flat Monte-Carlo planner, and truncated rollouts with a heuristic.
+
+At every real step the planner runs N rollouts from the current state, all N as **one
+batch** on the simulator: each rollout takes a first action (uniformly random among the
+applicable ones, as in the thesis, or round-robin), then uniformly random decisions until
+the rollout ends (goal, dead end or horizon). Q(s, a) is the **max** return seen after
+first action ``a`` (the thesis; ``backup="mean"`` averages instead) and the planner takes
+the argmax.
+
+Choices (see docs/planners.md):
+
+- Horizon: by default a rollout inherits the real episode's step counter, so it ends at
+  the same horizon the real episode would (the returns are those of the task actually
+  being solved). ``rollout_horizon=H`` instead gives every rollout H decisions from its
+  own start, as the thesis's C++ rollouts had (H = 100).
+- Ties between equal Q estimates go to a uniformly random action (drawn from the
+  planner's generator, so still deterministic by seed); ``ties="first"`` takes the lowest
+  decision index instead.
+- Unexplored actions (applicable, but no rollout started with them, which happens when
+  N is smaller than the number of applicable actions) get no estimate (NaN) and are never
+  chosen while any action was explored.
+- Truncated rollouts (``depth=k``): the first action and k-1 random decisions, then
+  ``γ^k · V̂(s_k)`` is added (for an action-value heuristic ``max_a Q̂(s_k, a)``). A rollout
+  that ends inside the k steps keeps its true return; ``thesis_terminal=True`` is the
+  thesis's variant (ch. 5): such a rollout's return is discarded and replaced by
+  ``γ^j · V̂(s_j)``, the heuristic's value of the state where it ended, ``j`` steps in.
+- ``rollout_dead_ends=False`` runs the rollouts on the task without its dead-end
+  conditions (as the thesis's C++ rollouts, which knew nothing of dead ends), while the
+  real episode still ends at a dead end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from relplan.ground.task import GroundTask
+from relplan.plan.heuristic import Heuristic
+from relplan.plan.protocol import (
+    Decision,
+    argmax_ties,
+    as_row,
+    make_simulator_for,
+    uniform_choice,
+)
+from relplan.sim import reference as R
+from relplan.sim.batch import BatchState, Simulator
+
+# Compact the working batch once fewer than this fraction of its rows are still running:
+# stepping finished rows costs engine time, copying costs numpy time.
+_COMPACT_BELOW = 0.5
+
+
+@dataclass(frozen=True)
+class RolloutOptions:
+    """How a rollout runs after its first action (shared by mc and uct's leaf evaluation)."""
+
+    depth: int | None = None  # None: to the end of the episode; k: k steps, then the heuristic
+    thesis_terminal: bool = False
+    rollout_dead_ends: bool = True
+    rollout_horizon: int | None = None  # None: the real episode's remaining horizon
+
+    def __post_init__(self) -> None:
+        if self.depth is not None and self.depth < 0:
+            raise ValueError(f"depth must not be negative (got {self.depth})")
+        if self.rollout_horizon is not None and self.rollout_horizon < 1:
+            raise ValueError(f"rollout_horizon must be at least 1 (got {self.rollout_horizon})")
+
+
+@dataclass(frozen=True)
+class MCOptions(RolloutOptions):
+    rollouts: int = 100
+    backup: Literal["max", "mean"] = "max"
+    first_action: Literal["random", "round-robin"] = "random"
+    ties: Literal["random", "first"] = "random"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.depth is not None and self.depth < 1:
+            # the first action is one of the k steps: mc needs at least that one
+            raise ValueError(f"depth must be at least 1 for mc (got {self.depth})")
+        if self.rollouts < 1:
+            raise ValueError(f"rollouts must be at least 1 (got {self.rollouts})")
+        if self.backup not in ("max", "mean"):
+            raise ValueError(f"backup must be max or mean (got {self.backup!r})")
+        if self.first_action not in ("random", "round-robin"):
+            raise ValueError(
+                f"first_action must be random or round-robin (got {self.first_action!r})"
+            )
+        if self.ties not in ("random", "first"):
+            raise ValueError(f"ties must be random or first (got {self.ties!r})")
+
+
+def rollout_task(task: GroundTask, options: RolloutOptions) -> GroundTask:
+    """The task rollouts run on (without dead ends when ``rollout_dead_ends`` is off)."""
+    if options.rollout_dead_ends or not task.deadends:
+        return task
+    return dataclasses.replace(task, deadends=())
+
+
+class Rollouts:
+    """Runs batches of rollouts on one simulator and scores them (returns per row)."""
+
+    def __init__(
+        self,
+        sim: Simulator,
+        options: RolloutOptions,
+        heuristic: Heuristic | None = None,
+    ):
+        self.sim = sim
+        self.task = sim.task
+        self.options = options
+        self.heuristic = heuristic
+        self.gamma = float(sim.task.options.discount)
+        self.steps_simulated = 0  # decisions simulated, for statistics
+
+    def start(self, row: BatchState, n: int) -> BatchState:
+        """``n`` copies of the one-row ``row``, with the step counter set for the horizon."""
+        batch = row.take(np.zeros(n, dtype=np.int64))
+        if self.options.rollout_horizon is not None:
+            # truncation happens at steps >= horizon: leave exactly rollout_horizon decisions
+            batch.steps[:] = self.task.options.horizon - self.options.rollout_horizon
+        return batch
+
+    def run(
+        self,
+        batch: BatchState,
+        rng: np.random.Generator,
+        first: np.ndarray | None = None,
+        depth_done: int = 0,
+    ) -> np.ndarray:
+        """Play the rows of ``batch`` out (in place) and return their (B,) returns.
+
+        ``first`` are the rows' first decisions (random when None). ``depth_done`` decisions
+        already count against ``depth`` (uct's tree steps do not: its leaves start fresh).
+        """
+        opts = self.options
+        n = len(batch)
+        returns = np.zeros(n)
+        ids = np.arange(n)  # row of ``work`` -> row of ``batch``
+        work = batch
+        disc = 1.0
+        t = depth_done
+        depth = opts.depth
+        use_h = depth is not None and self.heuristic is not None
+        alive = ~work.done
+        app: np.ndarray | None = None
+        while alive.any() and (depth is None or t < depth):
+            if alive.sum() < _COMPACT_BELOW * len(work):
+                keep = np.flatnonzero(alive)
+                if work is not batch:  # rows finished in an earlier copy: hand them back
+                    gone = np.flatnonzero(~alive)
+                    _put_rows(batch, ids[gone], work.take(gone))
+                work, ids, alive = work.take(keep), ids[keep], alive[keep]
+                if first is not None:
+                    first = first[keep]
+            app = self.sim.applicable(work)
+            if first is not None:
+                decisions = first
+                first = None
+            else:
+                decisions = uniform_choice(app, rng)
+            r = self.sim.step(work, decisions, rng)
+            self.steps_simulated += int(alive.sum())
+            returns[ids] += disc * r
+            if use_h and opts.thesis_terminal:
+                ended = alive & (work.success | work.dead_end)
+                if ended.any():
+                    rows = np.flatnonzero(ended)
+                    returns[ids[rows]] = disc * self.gamma * self._terminal_values(work.take(rows))
+            disc *= self.gamma
+            t += 1
+            alive = ~work.done
+            app = None
+        if use_h and alive.any():
+            assert self.heuristic is not None
+            keep = np.flatnonzero(alive)
+            tail = work.take(keep)
+            values = self.heuristic.state_values(tail, self.sim.applicable(tail))
+            returns[ids[keep]] += disc * values
+        # the rows of ``batch`` that were compacted away hold their final states already;
+        # the ones still in ``work`` are copied back so callers see where every row ended
+        if work is not batch:
+            _put_rows(batch, ids, work)
+        return returns
+
+    def _terminal_values(self, ended: BatchState) -> np.ndarray:
+        """The heuristic's value of states where rollouts ended, as if they had not (the
+        thesis's terminal-state rule); their applicable decisions are listed as usual."""
+        assert self.heuristic is not None
+        live = ended.copy()
+        live.success[:] = False
+        live.dead_end[:] = False
+        live.truncated[:] = False
+        return self.heuristic.state_values(live, self.sim.applicable(live))
+
+
+def _put_rows(dst: BatchState, rows: np.ndarray, src: BatchState) -> None:
+    for name in ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated"):
+        getattr(dst, name)[rows] = getattr(src, name)
+
+
+class MCPlanner:
+    """The flat Monte-Carlo planner (see the module docstring)."""
+
+    name = "mc"
+
+    def __init__(
+        self,
+        task: GroundTask,
+        options: MCOptions | None = None,
+        heuristic: Heuristic | None = None,
+        engine: str = "auto",
+        simulator: Simulator | None = None,
+    ):
+        self.task = task
+        self.options = options or MCOptions()
+        # depth without a heuristic: k-step returns (as the `none` heuristic, V̂ = 0)
+        self.heuristic = heuristic
+        sim = (
+            simulator
+            if simulator is not None
+            else make_simulator_for(rollout_task(task, self.options), engine)
+        )
+        self.rollouts = Rollouts(sim, self.options, heuristic)
+
+    def reset(self) -> None:
+        pass
+
+    def plan(self, state: BatchState | R.State, rng: np.random.Generator) -> Decision:
+        opts = self.options
+        row = as_row(self.task, state)
+        sim = self.rollouts.sim
+        applicable = sim.applicable(row)[0]
+        if not applicable.any():
+            raise ValueError("the state has no applicable decision (is the episode over?)")
+        n = opts.rollouts
+        if opts.first_action == "round-robin":
+            idx = np.flatnonzero(applicable)
+            first = idx[np.arange(n) % idx.size]
+        else:
+            first = uniform_choice(np.broadcast_to(applicable, (n, applicable.size)), rng)
+        batch = self.rollouts.start(row, n)
+        returns = self.rollouts.run(batch, rng, first=first)
+        return decision_from_returns(
+            applicable, first, returns, opts.backup, rng if opts.ties == "random" else None
+        )
+
+
+def decision_from_returns(
+    applicable: np.ndarray,
+    first: np.ndarray,
+    returns: np.ndarray,
+    backup: str,
+    tie_rng: np.random.Generator | None,
+) -> Decision:
+    """Per-action statistics of a set of rollouts and the action they recommend."""
+    d = applicable.size
+    visits = np.bincount(first, minlength=d).astype(np.int64)
+    sums = np.bincount(first, weights=returns, minlength=d)
+    best = np.full(d, -np.inf)
+    np.maximum.at(best, first, returns)
+    tried = visits > 0
+    mean = np.where(tried, sums / np.maximum(visits, 1), np.nan)
+    best = np.where(tried, best, np.nan)
+    q = best if backup == "max" else mean
+    action = argmax_ties(np.where(tried, q, -np.inf), tried & applicable, tie_rng)
+    return Decision(
+        action=action,
+        applicable=applicable.copy(),
+        q=q.copy(),
+        best=best,
+        mean=mean,
+        visits=visits,
+        rollouts=int(first.size),
+    )
