@@ -8,6 +8,7 @@ plain words (what was expected, what was found) inside a :class:`RulesError`.
 from __future__ import annotations
 
 import functools
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -33,6 +34,7 @@ _TERMINAL_WORDS = {
     "COLON": "`:`",
     "COMMA": "`,`",
     "EQUAL": "`=`",
+    "P": "`p=[...]`",
     "$END": "the end of the file",
 }
 
@@ -107,7 +109,9 @@ class _ToAst(Transformer):
     def type_decl(self, ch):
         *names, parent = ch
         return [
-            A.TypeDecl(span=_span(n, self.file), name=str(n), parent=str(parent) if parent else None)
+            A.TypeDecl(
+                span=_span(n, self.file), name=str(n), parent=str(parent) if parent else None
+            )
             for n in names
         ]
 
@@ -260,8 +264,32 @@ def _describe_token(tok: Token | None) -> str:
     return f"`{text}`"
 
 
+_ITEM_KEYWORDS = (
+    "domain",
+    "problem",
+    "include",
+    "types",
+    "objects",
+    "predicates",
+    "activities",
+    "options",
+    "rewards",
+    "DecisionRule",
+    "Rule",
+    "start",
+    "goal",
+    "deadend",
+)
+
+
 def _expected_words(expected: set[str] | frozenset[str]) -> str:
     p = parser()
+    item_terminals = {t.name for t in p.terminals if t.pattern.value in _ITEM_KEYWORDS}
+    if len(item_terminals & set(expected)) >= 5:
+        # Between items: listing fourteen keywords helps nobody.
+        rest = set(expected) - item_terminals
+        words = "a new section such as `domain`, `types`, `predicates`, `DecisionRule`, `Rule`"
+        return words + (f", or {_expected_words(rest)}" if rest else "")
     words = []
     for name in sorted(expected):
         if name in _TERMINAL_WORDS:
@@ -276,10 +304,13 @@ def _expected_words(expected: set[str] | frozenset[str]) -> str:
             words.append(f"`{value}`")
         else:
             words.append(name.lower())
-    words = sorted(set(words))
+    # Descriptions ("a name") read better after the literal tokens ("`)`").
+    words = sorted(set(words), key=lambda w: (not w.startswith("`"), w))
     if len(words) > 8:
-        words = words[:8] + ["..."]
-    return ", ".join(words)
+        return ", ".join(words[:8]) + " or another item"
+    if len(words) <= 1:
+        return "".join(words)
+    return ", ".join(words[:-1]) + " or " + words[-1]
 
 
 _SYNTAX_HINTS = {
@@ -309,6 +340,12 @@ def _syntax_diagnostic(exc: UnexpectedInput, file: str, text: str) -> Diagnostic
                 (h for k, h in _SYNTAX_HINTS.items() if k in exc.expected),
                 "see docs/language.md for the shape of each section",
             )
+            if tok is not None and "RBRACE" in exc.expected and tok.column == 1:
+                # A section keyword at the start of a line while a block is open: the
+                # culprit is the item above, which was never closed.
+                opened = _open_item_line(text, tok.start_pos or 0)
+                if opened:
+                    hint = f"the item that starts at line {opened} is not closed with `}}`"
         span = A.Span(file=file, line=line, column=col, end_line=line, end_column=end_col)
         return error(code, msg, span, hint)
     if isinstance(exc, UnexpectedCharacters):
@@ -330,15 +367,93 @@ def _syntax_diagnostic(exc: UnexpectedInput, file: str, text: str) -> Diagnostic
     return error("RP010", f"syntax error: {exc}", span)
 
 
+def _open_item_line(text: str, offset: int) -> int | None:
+    starts = [m.start() for m in _ITEM_START.finditer(text, 0, offset)]
+    return text.count("\n", 0, starts[-1]) + 1 if starts else None
+
+
 def _end_position(text: str) -> tuple[int, int]:
     lines = text.split("\n")
     return len(lines), len(lines[-1]) + 1
 
 
+# Lines that start a top-level item: where the parser resumes after a syntax error.
+_ITEM_START = re.compile(
+    r"^(domain|problem|include|types|objects|predicates|activities|options|rewards"
+    r"|DecisionRule|Rule|start|goal|deadend)\b",
+    re.MULTILINE,
+)
+MAX_SYNTAX_ERRORS = 20
+
+
+def _error_offset(exc: UnexpectedInput, text: str) -> int | None:
+    """Where in ``text`` the parser gave up, or None at the end of the file."""
+    if isinstance(exc, UnexpectedToken):
+        tok = exc.token
+        if tok is None or tok.type == "$END" or tok.start_pos is None:
+            return None
+        return int(tok.start_pos)
+    if isinstance(exc, UnexpectedCharacters):
+        return int(exc.pos_in_stream)
+    return None
+
+
+def _skip_region(text: str, offset: int) -> tuple[int, int] | None:
+    """The broken item around ``offset``: from the last item start before it to the next
+    item start at or after it (an error *at* an item keyword blames the item before)."""
+    starts = [m.start() for m in _ITEM_START.finditer(text)]
+    before = [s for s in starts if s < offset]
+    after = [s for s in starts if s >= offset]
+    lo = before[-1] if before else 0
+    hi = after[0] if after else None
+    if hi is None:
+        return None
+    if hi <= lo:
+        later = [s for s in starts if s > offset]
+        if not later:
+            return None
+        hi = later[0]
+    return lo, hi
+
+
+def _blank(text: str, lo: int, hi: int) -> str:
+    """Replace text[lo:hi] by spaces, keeping newlines so every position stays put."""
+    return text[:lo] + re.sub(r"[^\n]", " ", text[lo:hi]) + text[hi:]
+
+
+def _parse_tree(text: str, file: str) -> Tree:
+    """Parse, recovering at the next top-level item after each syntax error, so a file
+    with several broken items reports each of them in one run."""
+    diagnostics: list[Diagnostic] = []
+    current = text
+    last_offset = -1
+    while True:
+        try:
+            tree = parser().parse(current)
+        except UnexpectedInput as exc:
+            diag = _syntax_diagnostic(exc, file, current)
+            offset = _error_offset(exc, current)
+            # A repeat of an earlier position means recovery is not making progress.
+            if offset is None or offset > last_offset:
+                diagnostics.append(diag)
+            if offset is None or offset <= last_offset or len(diagnostics) >= MAX_SYNTAX_ERRORS:
+                break
+            region = _skip_region(current, offset)
+            if region is None:
+                break
+            last_offset = offset
+            current = _blank(current, *region)
+            continue
+        if not diagnostics:
+            return tree
+        break
+    raise RulesError(diagnostics)
+
+
 def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
     """Parse one file's text into a :class:`RulesFile` (syntax only; includes unresolved).
 
-    Raises :class:`RulesError` with diagnostic RP010/RP011/RP012 on a syntax error.
+    Raises :class:`RulesError` with diagnostics RP002/RP003/RP004/RP010/RP011/RP012/RP013.
     """
     if len(text) > MAX_SOURCE_BYTES:
         raise RulesError(
@@ -366,15 +481,23 @@ def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
                 )
             ]
         )
-    try:
-        tree = parser().parse(text)
-    except UnexpectedInput as exc:
-        raise RulesError([_syntax_diagnostic(exc, file, text)]) from None
+    tree = _parse_tree(text, file)
     transformer = _ToAst(file)
     result = transformer.transform(tree)
     if transformer.problems:
         raise RulesError(transformer.problems)
     assert isinstance(result, A.RulesFile)
+    if not result.items:
+        raise RulesError(
+            [
+                error(
+                    "RP004",
+                    "the file is empty: it declares nothing",
+                    A.Span(file=file, line=1, column=1, end_line=1, end_column=1),
+                    "start with `domain NAME`; docs/tutorial.md walks through a first domain",
+                )
+            ]
+        )
     return result
 
 

@@ -1,0 +1,116 @@
+"""`relplan fmt FILE... [--check | --stdout]`: rewrite rules files in the canonical style."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import typer
+
+from relplan.cli.app import app, err, out
+from relplan.lang.ast import structure
+from relplan.lang.diagnostics import Diagnostic, RulesError, error, render
+from relplan.lang.format import comments_of, format_text
+from relplan.lang.load import read_source
+from relplan.lang.parse import parse_rules_file
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write via a temporary file in the same directory, then rename over the original,
+    so a crash never leaves a half-written rules file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        try:
+            os.chmod(tmp, path.stat().st_mode & 0o7777)
+        except OSError:
+            pass
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def formatted(text: str, display: str) -> str:
+    """The canonical text, verified to mean the same and to keep every comment.
+
+    Raises :class:`RulesError` for a file that does not parse, or (RP005) if the
+    formatter would change the file's meaning -- a bug that must never cost a user data.
+    """
+    new = format_text(text, display)
+    same_ast = structure(parse_rules_file(new, display)) == structure(
+        parse_rules_file(text, display)
+    )
+    if not same_ast or comments_of(new) != comments_of(text):
+        what = "its meaning" if not same_ast else "its comments"
+        raise RulesError(
+            [
+                error(
+                    "RP005",
+                    f"formatting would change {what}; the file was left as it is",
+                    hint="this is a bug in relplan fmt: please report it with the file",
+                )
+            ]
+        )
+    return new
+
+
+def _report(diags: list[Diagnostic], display: str, source: str | None) -> None:
+    for d in diags:
+        if d.span.file == "<string>":
+            d = d.model_copy(update={"span": d.span.model_copy(update={"file": display})})
+        err.print(render(d, source), markup=False, highlight=False)
+
+
+@app.command("fmt")
+def fmt(
+    files: list[Path] = typer.Argument(..., help="Rules files to format.", show_default=False),
+    check: bool = typer.Option(
+        False, "--check", help="Change nothing; exit 1 and list the files that would change."
+    ),
+    stdout: bool = typer.Option(
+        False, "--stdout", help="Print the formatted text instead of writing the files."
+    ),
+) -> None:
+    """Rewrite rules files in the canonical style, keeping their comments."""
+    if check and stdout:
+        err.print("error: --check and --stdout cannot be combined", markup=False)
+        raise typer.Exit(2)
+    failed: list[str] = []
+    changed: list[str] = []
+    for path in files:
+        display = str(path)
+        text, diags = read_source(path, display)
+        if text is None:
+            _report(diags, display, None)
+            failed.append(display)
+            continue
+        try:
+            new = formatted(text, display)
+        except RulesError as exc:
+            _report(exc.diagnostics, display, text)
+            failed.append(display)
+            continue
+        if stdout:
+            out.print(new, end="", markup=False, highlight=False)
+            continue
+        if new == text:
+            continue
+        changed.append(display)
+        if check:
+            out.print(f"would reformat {display}", markup=False)
+        else:
+            write_atomically(path, new)
+            out.print(f"reformatted {display}", markup=False)
+    if not stdout:
+        unchanged = len(files) - len(changed) - len(failed)
+        verb = "would be reformatted" if check else "reformatted"
+        summary = f"{len(changed)} file(s) {verb}, {unchanged} unchanged"
+        if failed:
+            summary += f", {len(failed)} with errors"
+        err.print(summary, markup=False)
+    raise typer.Exit(1 if failed or (check and changed) else 0)
