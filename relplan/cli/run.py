@@ -1,0 +1,341 @@
+"""`relplan run FILE`: run episodes of a planner and report success, steps and planning time."""
+
+from __future__ import annotations
+
+import json
+import math
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from relplan.cli.app import app, err, fail, out
+from relplan.cli.common import ground_or_exit
+from relplan.ground.task import GroundTask
+from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
+from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
+from relplan.plan.protocol import Decision, Planner, make_simulator_for
+from relplan.sim.reference import ChainingError
+
+
+class PlannerName(StrEnum):
+    mc = "mc"
+    uct = "uct"
+    random = "random"
+
+
+class Backup(StrEnum):
+    max = "max"
+    mean = "mean"
+
+
+class FirstAction(StrEnum):
+    random = "random"
+    round_robin = "round-robin"
+
+
+class Format(StrEnum):
+    text = "text"
+    json = "json"
+
+
+class Engine(StrEnum):
+    auto = "auto"
+    fast = "fast"
+    reference = "reference"
+
+
+# A learned heuristic named without --depth: the thesis's best setting for mc (5 random
+# steps, then the heuristic); uct evaluates its new leaves with the heuristic directly.
+DEFAULT_DEPTH = {"mc": 5, "uct": 0}
+
+
+@app.command("run")
+def run(
+    file: Path = typer.Argument(
+        ..., help="The rules file (domain) to plan in.", show_default=False
+    ),
+    planner: PlannerName = typer.Option(PlannerName.mc, "--planner", help="mc, uct or random."),
+    rollouts: int = typer.Option(100, "--rollouts", "-n", help="Rollouts (simulations) per step."),
+    depth: int | None = typer.Option(
+        None,
+        "--depth",
+        help="Truncate rollouts after k decisions and add the heuristic's value "
+        "(default: full rollouts; 5 for mc / 0 for uct when a heuristic is named).",
+    ),
+    heuristic: str = typer.Option(
+        "none", "--heuristic", help="Heuristic name (none, exact, ridge-F, ...)."
+    ),
+    model: Path | None = typer.Option(None, "--model", help="Model file for a learned heuristic."),
+    data: Path | None = typer.Option(None, "--data", help="Training data for a learned heuristic."),
+    force: bool = typer.Option(
+        False, "--force", help="Use a model even if its domain hash differs."
+    ),
+    backup: Backup = typer.Option(
+        Backup.max, "--backup", help="mc: Q = max (thesis) or mean return."
+    ),
+    first_action: FirstAction = typer.Option(
+        FirstAction.random,
+        "--first-action",
+        help="mc: random (thesis) or round-robin first actions.",
+    ),
+    rollout_dead_ends: bool = typer.Option(
+        True,
+        "--rollout-dead-ends/--no-rollout-dead-ends",
+        help="Whether rollouts stop at dead ends (the thesis's rollouts did not).",
+    ),
+    thesis_terminal: bool = typer.Option(
+        False,
+        "--thesis-terminal",
+        help="mc with --depth: a rollout that ends early keeps only the heuristic's value "
+        "(thesis ch. 5).",
+    ),
+    rollout_horizon: int | None = typer.Option(
+        None,
+        "--rollout-horizon",
+        help="mc: decisions per rollout (default: the episode's remaining horizon).",
+    ),
+    exploration: float = typer.Option(1.0, "--exploration", help="uct: UCB1 exploration constant."),
+    wave: int = typer.Option(
+        8, "--wave", help="uct: simulations descending together as one batch."
+    ),
+    episodes: int = typer.Option(10, "--episodes", "-e", help="Episodes to run."),
+    seed: int = typer.Option(0, "--seed", help="Seed of every random draw."),
+    explore: float = typer.Option(
+        0.0, "--explore", help="Probability of a random action instead of the planner's."
+    ),
+    engine: Engine = typer.Option(
+        Engine.auto, "--engine", help="Simulator: auto, fast or reference."
+    ),
+    format: Format = typer.Option(Format.text, "--format", help="text or json."),
+    trace: bool = typer.Option(False, "--trace", help="Show every decision with its Q estimates."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or notes."),
+) -> None:
+    """Run EPISODES episodes of a planner; print success rate, steps, dead ends, return and time."""
+    if episodes < 1:
+        raise fail(f"--episodes must be at least 1 (got {episodes})")
+    if rollouts < 1 and planner is not PlannerName.random:
+        raise fail(f"--rollouts must be at least 1 (got {rollouts})")
+    for flag, path in (("--model", model), ("--data", data)):
+        if path is not None and not path.exists():
+            raise fail(f"{flag} {path}: no such file", "check the path")
+    task = ground_or_exit(file)
+    if heuristic != "none" and depth is None and planner is not PlannerName.random:
+        depth = DEFAULT_DEPTH[planner.value]
+        if not quiet:
+            err.print(
+                f"note: --heuristic {heuristic} without --depth: using --depth {depth}",
+                markup=False,
+            )
+    if heuristic == "none" and (model is not None or data is not None) and not quiet:
+        err.print("note: --model/--data are only used by a learned --heuristic", markup=False)
+
+    h = None
+    if heuristic != "none" or depth is not None:
+        request = HeuristicRequest(
+            task=task, domain_path=file, model=model, data=data, seed=seed, force=force, quiet=quiet
+        )
+        try:
+            h = make_heuristic(heuristic, request)
+        except HeuristicError as exc:
+            raise fail(exc.message, exc.hint or "") from None
+    try:
+        the_planner = _make_planner(
+            task,
+            planner,
+            rollouts=rollouts,
+            depth=depth,
+            heuristic=h,
+            backup=backup.value,
+            first_action=first_action.value,
+            rollout_dead_ends=rollout_dead_ends,
+            thesis_terminal=thesis_terminal,
+            rollout_horizon=rollout_horizon,
+            exploration=exploration,
+            wave=wave,
+            engine=engine.value,
+        )
+        sim = make_simulator_for(task, engine.value)
+    except ValueError as exc:
+        raise fail(str(exc)) from None
+
+    traces: list[list[dict[str, object]]] = []
+    results: list[EpisodeResult] = []
+    on_step = None
+    if trace:
+
+        def on_step(t: GroundTask, record: StepRecord) -> None:
+            traces[-1].append(_trace_json(t, record))
+            if format is Format.text:
+                out.print(_trace_line(t, len(results), record), markup=False)
+
+    try:
+        with _progress(episodes, enabled=not quiet and err.is_terminal) as advance:
+            for i in range(episodes):
+                traces.append([])
+                result = run_episode(
+                    task, the_planner, seed, i, explore, sim, keep_records=False, on_step=on_step
+                )
+                results.append(result)
+                advance(result)
+    except (ChainingError, HeuristicError) as exc:
+        hint = getattr(exc, "hint", None) or ""
+        raise fail(f"episode {len(results)}: {exc}", hint) from None
+    summary = RunSummary(results)
+
+    if format is Format.json:
+        report = summary.to_json()
+        if trace:
+            for ep, tr in zip(report["episodes"], traces, strict=True):  # type: ignore[arg-type]
+                ep["trace"] = tr
+        report |= {
+            "domain": task.name,
+            "domain_hash": task.domain_hash,
+            "planner": planner.value,
+            "rollouts": rollouts,
+            "depth": depth,
+            "heuristic": heuristic,
+            "seed": seed,
+        }
+        out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
+        return
+    _print_summary(task, planner.value, rollouts, depth, heuristic, summary)
+
+
+def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
+    if name is PlannerName.random:
+        from relplan.plan.random_policy import RandomPlanner
+
+        return RandomPlanner(task, engine=str(kw["engine"]))
+    common = {
+        "rollouts": kw["rollouts"],
+        "depth": kw["depth"],
+        "rollout_dead_ends": kw["rollout_dead_ends"],
+    }
+    if name is PlannerName.mc:
+        from relplan.plan.mc import MCOptions, MCPlanner
+
+        opts = MCOptions(
+            **common,  # type: ignore[arg-type]
+            backup=kw["backup"],  # type: ignore[arg-type]
+            first_action=kw["first_action"],  # type: ignore[arg-type]
+            thesis_terminal=bool(kw["thesis_terminal"]),
+            rollout_horizon=kw["rollout_horizon"],  # type: ignore[arg-type]
+        )
+        return MCPlanner(task, opts, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
+    from relplan.plan.uct import UCTOptions, UCTPlanner
+
+    if kw["thesis_terminal"]:
+        raise ValueError("--thesis-terminal is an mc option")
+    if kw["rollout_horizon"] is not None:
+        raise ValueError("--rollout-horizon is an mc option")
+    opts_u = UCTOptions(
+        **common,  # type: ignore[arg-type]
+        exploration=float(kw["exploration"]),  # type: ignore[arg-type]
+        wave=int(kw["wave"]),  # type: ignore[call-overload]
+    )
+    return UCTPlanner(task, opts_u, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
+
+
+class _progress:
+    """A rich progress bar on stderr (only on a terminal); yields an ``advance`` callback."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled = total, enabled
+        self.bar = None
+        self.successes = 0
+
+    def __enter__(self):
+        if not self.enabled:
+            return lambda result: None
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
+
+        self.bar = Progress(
+            TextColumn("episodes"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[ok]}"),
+            TimeRemainingColumn(),
+            console=err,
+            transient=True,
+        )
+        self.bar.start()
+        tid = self.bar.add_task("run", total=self.total, ok="")
+
+        def advance(result: EpisodeResult) -> None:
+            self.successes += result.success
+            assert self.bar is not None
+            self.bar.update(tid, advance=1, ok=f"{self.successes} reached the goal")
+
+        return advance
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _fmt(x: float) -> str:
+    return "—" if x is None or not math.isfinite(x) else f"{x:.4g}"
+
+
+def _trace_json(task: GroundTask, record: StepRecord) -> dict[str, object]:
+    d: Decision = record.decision
+    actions = {}
+    for a in np.flatnonzero(d.applicable):
+        q = d.q[a]
+        actions[task.decisions[a].name] = {
+            "q": None if np.isnan(q) else float(q),
+            "visits": int(d.visits[a]),
+        }
+    return {
+        "step": record.step,
+        "action": task.decisions[record.action].name,
+        "explored": record.explored,
+        "reward": record.reward,
+        "actions": actions,
+    }
+
+
+def _trace_line(task: GroundTask, episode: int, record: StepRecord) -> str:
+    d = record.decision
+    parts = []
+    for a in d.ranked():
+        q = d.q[a]
+        mark = "*" if a == record.action else " "
+        parts.append(f"{mark}{task.decisions[a].name}={_fmt(q)}/{int(d.visits[a])}")
+    head = f"ep {episode} step {record.step}: {task.decisions[record.action].name}"
+    if record.explored:
+        head += " (explored)"
+    return head + f"  reward {record.reward:g}\n    " + "  ".join(parts)
+
+
+def _print_summary(
+    task: GroundTask, planner: str, rollouts: int, depth: int | None, heuristic: str, s: RunSummary
+) -> None:
+    from rich.table import Table
+
+    setting = f"{planner}" + ("" if planner == "random" else f", {rollouts} rollouts/step")
+    if depth is not None:
+        setting += f", depth {depth}, heuristic {heuristic}"
+    table = Table(title=f"{task.name}: {setting}", show_header=False)
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    ok = sum(e.success for e in s.episodes)
+    table.add_row("episodes", str(s.n))
+    table.add_row("success rate", f"{s.success_rate:.1%} ({ok}/{s.n})")
+    if s.mean_steps is None:
+        table.add_row("steps to goal", "— (no successful episode)")
+    else:
+        table.add_row("steps to goal", f"{s.mean_steps:.2f} ± {s.sd_steps:.2f} (mean ± sd)")
+    table.add_row("dead ends", str(s.dead_ends))
+    table.add_row("truncated", str(sum(e.truncated for e in s.episodes)))
+    table.add_row("mean return", f"{s.mean_return:.3f}")
+    table.add_row("planning time / decision", f"{s.seconds_per_decision * 1000:.2f} ms")
+    out.print(table)
