@@ -104,7 +104,7 @@ def _run_tasks(
     slots: int,
 ) -> int:
     """Submit ``tasks`` (a bounded number at a time), append each result as it comes."""
-    pending: set[Future[dict[str, Any]]] = set()
+    pending: dict[Future[dict[str, Any]], str] = {}
     it: Iterator[Any] = iter(tasks)
     done = 0
     limit = max(2, slots * _IN_FLIGHT)
@@ -117,12 +117,21 @@ def _run_tasks(
                 except StopIteration:
                     exhausted = True
                     break
-                pending.add(executor.submit(fn, t))
+                pending[executor.submit(fn, t)] = t.key
             if not pending:
                 return done
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
-                row = f.result()  # a task's error stops the stage (finished rows are kept)
+                key = pending.pop(f)
+                try:
+                    row = f.result()
+                except library.ExperimentTaskError:
+                    raise  # says what is wrong already
+                except Exception as exc:  # a task's error stops the run; finished rows are kept
+                    raise ExperimentError(
+                        f"task {key} failed: {type(exc).__name__}: {exc}",
+                        "this is likely a bug or a domain problem; rerun resumes after a fix",
+                    ) from exc
                 store.append(row)
                 done += 1
                 progress.advance()
