@@ -28,6 +28,7 @@ REWARD_KINDS: dict[str, str] = {
 }
 BOOL_WORDS = {"on": True, "off": False, "true": True, "false": False, "yes": True, "no": False}
 PROB_TOLERANCE = 1e-6
+GROUND_SECTIONS = ("the start state", "the goal")
 
 
 def option_value(setting: A.Setting) -> float | bool:
@@ -74,6 +75,7 @@ class _Checker:
         self.objects: dict[str, A.ObjectDecl] = {}
         self.preds: dict[str, A.PredicateDecl] = {}
         self.used_preds: set[str] = set()
+        self.started: set[str] = set()  # activities started somewhere with a duration
 
     # -- declarations ---------------------------------------------------------------
     def declarations(self) -> None:
@@ -127,7 +129,7 @@ class _Checker:
             self.out.append(
                 error(
                     "RP113",
-                    f"`{name}` is reserved and cannot name a {what}",
+                    f"`{name}` is reserved and cannot name {_article(what)} {what}",
                     span,
                     "reserved words: " + ", ".join(sorted(RESERVED)),
                 )
@@ -206,13 +208,15 @@ class _Checker:
                 )
             )
         for arg, typ in zip(lit.args, decl.arg_types):
-            self.argument(arg, typ, lit, scope, allow_wildcard)
+            self.argument(arg, typ, lit, scope, allow_wildcard, ground=where in GROUND_SECTIONS)
         if lit.duration is not None:
+            if allow_duration and not lit.negated and decl.activity:
+                self.started.add(decl.name)
             if not allow_duration or lit.negated:
                 self.out.append(
                     error(
                         "RP207",
-                        f"a duration `={A.format_number(lit.duration)}` is only allowed on an "
+                        f"a duration `={A.format_duration(lit.duration)}` is only allowed on an "
                         f"activity started in an effect or the start state, not in {where}",
                         lit.span,
                         "remove `=...`; a precondition only tests whether the fact holds",
@@ -263,6 +267,7 @@ class _Checker:
         lit: A.Literal,
         scope: dict[str, A.Variable],
         allow_wildcard: bool,
+        ground: bool = False,
     ) -> None:
         if arg == A.WILDCARD:
             if not (allow_wildcard and lit.negated):
@@ -291,14 +296,16 @@ class _Checker:
             return
         obj = self.objects.get(arg)
         if obj is None:
+            lit_is_ground = ground
             looks_like_var = arg[:1].isupper() and len(arg) <= 2
             hint = _did_you_mean(arg, [*self.objects, *scope])
             if not hint:
-                hint = (
-                    f"declare `{arg}` in the rule's variable list"
-                    if looks_like_var
-                    else f"declare it: `objects {{ {arg} : {typ} }}`"
-                )
+                if looks_like_var and lit_is_ground:
+                    hint = "the start state and the goal are ground: name objects there"
+                elif looks_like_var:
+                    hint = f"declare `{arg}` in the variable list"
+                else:
+                    hint = f"declare it: `objects {{ {arg} : {typ} }}`"
             self.out.append(
                 error("RP102", f"unknown object or variable `{arg}` in {str(lit)}", lit.span, hint)
             )
@@ -358,6 +365,8 @@ class _Checker:
                     allow_duration=True,
                 )
         self.unbound_variables(rule, owner)
+        effect_lits = [lit for out in rule.outcomes for lit in out.literals]
+        self.unused_variables(rule.variables, [*rule.preconditions, *effect_lits], owner)
         self.probabilities(rule, owner)
         if not rule.outcomes:
             self.out.append(
@@ -454,15 +463,42 @@ class _Checker:
             lit.predicate for r in self.d.world_rules for lit in r.preconditions if lit.terminate
         }
         for act in self.d.activities:
-            if act.name not in terminated:
+            started = act.name in self.started
+            if started and act.name not in terminated:
                 self.out.append(
                     warning(
                         "RP205",
-                        f"activity `{act.name}` is never terminated: no world rule has "
-                        f"`(Terminate {act.name} ...)` as a precondition",
+                        f"activity `{act.name}` is started but never terminated: no world rule "
+                        f"has `(Terminate {act.name} ...)` as a precondition",
                         act.span,
                         f"add `Rule {{ ... {{ (Terminate {act.name} ...) }} {{ ... }} }}`, "
                         "or its end has no effect",
+                    )
+                )
+            elif not started and act.name in terminated:
+                self.out.append(
+                    warning(
+                        "RP211",
+                        f"activity `{act.name}` is terminated but never started, so its "
+                        "Terminate rule can never fire",
+                        act.span,
+                        f"start it in an effect with a duration, e.g. `({act.name} ...)=1.0`",
+                    )
+                )
+
+    def unused_variables(self, variables: tuple[A.Variable, ...], literals, owner: str) -> None:
+        """A variable no literal mentions still has to be bound to an object distinct from
+        all the others, which silently multiplies (or removes) groundings."""
+        used = {a for lit in literals for a in lit.args}
+        for v in variables:
+            if v.name not in used:
+                self.out.append(
+                    warning(
+                        "RP114",
+                        f"variable `{v.name}` of {owner} is never used",
+                        v.span,
+                        "remove it from the variable list (it still has to name an object "
+                        "different from the other variables')",
                     )
                 )
 
@@ -476,16 +512,18 @@ class _Checker:
             scope = self.scope_of(cond.variables, "a dead-end condition")
             for lit in cond.literals:
                 self.literal(lit, scope, where="a dead-end condition")
+            self.unused_variables(cond.variables, cond.literals, "a dead-end condition")
         for term in self.d.reward_terms:
             scope = self.scope_of(term.condition.variables, "a reward term")
             for lit in term.condition.literals:
                 self.literal(lit, scope, where="a reward term")
+            self.unused_variables(term.condition.variables, term.condition.literals, "a reward term")
         if not self.d.goal:
             self.out.append(
                 warning(
                     "RP116",
                     "the domain has no goal: episodes end only at a dead end or the horizon",
-                    A.Span(file=self.d.files[0] if self.d.files else "<string>"),
+                    self.d.span,
                     "add `goal { ... }` with the facts that end an episode in success",
                 )
             )
@@ -557,6 +595,10 @@ class _Checker:
         self.activities_terminated()
         self.unused_predicates()
         return self.out
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
 
 
 def _example(kind: str) -> str:

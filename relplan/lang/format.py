@@ -242,11 +242,17 @@ class _Printer:
         return min((p for p in self.layout.brackets if p > after), default=None)
 
     def names_block(
-        self, keyword: str, span: A.Span, groups: list[tuple[list[str], str | None, Pos | None]]
-    ):
-        """`types { a, b }` when one group fits on a line, else one group per line."""
+        self,
+        keyword: str,
+        span: A.Span,
+        groups: list[tuple[list[str], str | None, Pos | None]],
+        inline: bool,
+    ) -> None:
+        """One group per line; with ``inline``, `types { a, b }` when one group fits.
+        Types are few and short (toolbox: `types { agent, object }`); objects are always
+        listed one type per line, since instances grow."""
         texts = [", ".join(names) + (f" : {typ}" if typ else "") for names, typ, _ in groups]
-        one = f"{keyword} {{ {texts[0]} }}" if len(texts) == 1 else ""
+        one = f"{keyword} {{ {texts[0]} }}" if len(texts) == 1 and inline else ""
         if not texts or (one and len(one) <= self.width):
             self.emit(0, one or f"{keyword} {{ }}", _start(span))
             return
@@ -266,11 +272,11 @@ class _Printer:
             case A.TypesBlock():
                 runs = _runs(item.types, lambda t: t.parent)
                 groups = [([t.name for t in r], r[0].parent, _start(r[0].span)) for r in runs]
-                self.names_block("types", item.span, groups)
+                self.names_block("types", item.span, groups, inline=True)
             case A.ObjectsBlock():
                 runs = _runs(item.objects, lambda o: o.type)
                 groups = [([o.name for o in r], r[0].type, _start(r[0].span)) for r in runs]
-                self.names_block("objects", item.span, groups)
+                self.names_block("objects", item.span, groups, inline=False)
             case A.PredicatesBlock():
                 self.block(item.kind, item.span, item.predicates, self.signature)
             case A.OptionsBlock():
