@@ -507,7 +507,8 @@ class Solution:
             "min_decisions": self.min_decisions,
             "success_probability": self.success_probability,
             "expected_decisions": self.expected_decisions,
-            "expected_return": self.expected_return,
+            # -inf (no policy ends the episode with certainty, discount 1) is not JSON: null
+            "expected_return": _json_number(self.expected_return),
             "discount": self.task.options.discount,
             "horizon": self.horizon if self.include_horizon else None,
             "first_decision": None if first is None else self.task.decisions[first].name,
@@ -515,6 +516,10 @@ class Solution:
             "notes": list(self.notes),
             "seconds": self.seconds,
         }
+
+
+def _json_number(x: float) -> float | None:
+    return x if math.isfinite(x) else None
 
 
 # -- solving -------------------------------------------------------------------------------

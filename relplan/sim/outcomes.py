@@ -256,7 +256,9 @@ class OutcomeModel:
         return self.chain(to_mask(self.task.init), tuple(sorted(self.task.init_timers)))
 
 
-# One compiled model per task object, so that repeated calls do not recompile.
+# One compiled model per live task object, so that repeated calls do not recompile. Tasks
+# are not hashable (they hold dicts), so the cache is keyed by id() and checks identity
+# through a weak reference; entries of collected tasks are dropped when a new one is added.
 _MODELS: dict[int, tuple[weakref.ref[GroundTask], OutcomeModel]] = {}
 
 
@@ -264,8 +266,10 @@ def model_for(task: GroundTask) -> OutcomeModel:
     hit = _MODELS.get(id(task))
     if hit is not None and hit[0]() is task:
         return hit[1]
+    for key in [k for k, (ref, _) in _MODELS.items() if ref() is None]:
+        del _MODELS[key]
     model = OutcomeModel(task)
-    _MODELS[id(task)] = (weakref.ref(task, lambda _, k=id(task): _MODELS.pop(k, None)), model)
+    _MODELS[id(task)] = (weakref.ref(task), model)
     return model
 
 
