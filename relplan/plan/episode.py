@@ -104,6 +104,11 @@ def run_episode(
     disc, ret, seconds = 1.0, 0.0, 0.0
     records: list[StepRecord] = []
     while not bs.done[0]:
+        if not sim.applicable(bs)[0].any():
+            # stuck: no decision is applicable (possible with WAIT off); the episode ends
+            # without success, like a truncated one
+            bs.truncated[0] = True
+            break
         state = bs.state(0)
         t0 = time.perf_counter()
         decision = planner.plan(bs, plan_rng)

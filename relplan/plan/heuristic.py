@@ -185,22 +185,41 @@ class ExactHeuristic:
         self.solution = solution
 
     def state_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
-        out = np.zeros(len(bs), dtype=np.float64)
-        done = bs.done
-        for b in range(len(bs)):
-            if not done[b]:
-                out[b] = float(self.solution.value(bs.state(b)))  # type: ignore[attr-defined]
-        return out
+        sol = self.solution
+        try:
+            if hasattr(sol, "state_values"):
+                return np.asarray(sol.state_values(bs), dtype=np.float64)  # type: ignore[attr-defined]
+            out = np.zeros(len(bs), dtype=np.float64)
+            done = bs.done
+            for b in range(len(bs)):
+                if not done[b]:
+                    out[b] = float(sol.value(bs.state(b)))  # type: ignore[attr-defined]
+            return out
+        except KeyError as exc:
+            raise _outside(exc) from None
 
     def action_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
-        out = np.full((len(bs), self.task.n_decisions), -np.inf)
-        done = bs.done
-        for b in range(len(bs)):
-            if done[b]:
-                continue
-            q = self.solution.q_values(bs.state(b))  # type: ignore[attr-defined]
-            out[b] = _q_row(q, self.task.n_decisions)
-        return np.where(applicable, out, -np.inf)
+        sol = self.solution
+        try:
+            if hasattr(sol, "action_values"):
+                q = np.asarray(sol.action_values(bs), dtype=np.float64)  # type: ignore[attr-defined]
+                return np.where(applicable & ~np.isnan(q), q, -np.inf)
+            out = np.full((len(bs), self.task.n_decisions), -np.inf)
+            done = bs.done
+            for b in range(len(bs)):
+                if not done[b]:
+                    out[b] = _q_row(sol.q_values(bs.state(b)), self.task.n_decisions)  # type: ignore[attr-defined]
+            return np.where(applicable, out, -np.inf)
+        except KeyError as exc:
+            raise _outside(exc) from None
+
+
+def _outside(exc: KeyError) -> HeuristicError:
+    return HeuristicError(
+        f"the exact heuristic was asked for a state the solver never reached ({exc.args[0]})",
+        "the solver expands the task's own reachable states: rollouts on a changed task "
+        "(--no-rollout-dead-ends) leave them; use --rollout-dead-ends with --heuristic exact",
+    )
 
 
 def _q_row(q: object, n_decisions: int) -> np.ndarray:

@@ -158,6 +158,14 @@ class Rollouts:
                 if first is not None:
                     first = first[keep]
             app = self.sim.applicable(work)
+            stuck = alive & ~app.any(axis=1)
+            if stuck.any():
+                # nothing applicable (possible with WAIT off): the rollout ends here, worth
+                # nothing more; marked truncated so that the simulator leaves it alone
+                work.truncated[stuck] = True
+                alive &= ~stuck
+                if not alive.any():
+                    break
             if first is not None:
                 decisions = first
                 first = None

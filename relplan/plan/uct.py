@@ -93,7 +93,8 @@ class Node:
 
     @property
     def terminal(self) -> bool:
-        return bool(self.row.done[0])
+        # a state where nothing is applicable (WAIT off) ends the episode too
+        return bool(self.row.done[0]) or not self.applicable.any()
 
     def size(self) -> int:
         return 1 + sum(c.size() for out in self.children.values() for c, _ in out.values())
