@@ -10,7 +10,7 @@ import sys
 
 from relplan.cli.app import app
 
-COMMANDS = ["validate", "fmt", "run", "experiment"]
+COMMANDS = ["validate", "fmt", "run", "collect", "fit", "experiment", "import_rai", "solve"]
 
 for _name in COMMANDS:
     importlib.import_module(f"relplan.cli.{_name}")

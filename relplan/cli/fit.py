@@ -1,0 +1,190 @@
+"""`relplan fit TRAIN.jsonl --features F -o MODEL`: ridge regression on a dataset."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from relplan.cli.app import app, err, fail, out
+from relplan.learn.dataset import publish, read_dataset
+from relplan.learn.errors import LearnError
+from relplan.learn.features import parse_kind
+from relplan.learn.model import model_paths, save_model
+from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult
+from relplan.learn.train import fit_model
+
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+
+def _parse_lambda(text: str) -> float | None:
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise fail(
+            f"--lambda {text!r} is neither 'auto' nor a number", "e.g. --lambda 0.01"
+        ) from None
+    if not math.isfinite(v) or v < 0:
+        raise fail(f"--lambda {text} must be a finite number >= 0")
+    return v
+
+
+def _parse_grid(text: str | None) -> tuple[float, ...]:
+    if text is None:
+        return DEFAULT_LAMBDAS
+    try:
+        vals = tuple(float(x) for x in text.replace(" ", "").split(",") if x)
+    except ValueError:
+        raise fail(
+            f"--lambdas {text!r} is not a comma-separated list of numbers",
+            "e.g. --lambdas 1e-4,0.01,1",
+        ) from None
+    if not vals or any(not math.isfinite(v) or v < 0 for v in vals):
+        raise fail(f"--lambdas {text!r}: give one or more finite numbers >= 0")
+    return vals
+
+
+def _fmt(v: float | None) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.4f}"
+
+
+def chi_table(fit: FitResult, with_test: bool) -> Table:
+    t = Table(title=None, show_edge=False, pad_edge=False)
+    t.add_column("λ", justify="right")
+    t.add_column("χ_train", justify="right")
+    t.add_column("χ_cv", justify="right")
+    if with_test:
+        t.add_column("χ_test", justify="right")
+    t.add_column("")
+    for r in fit.rows:
+        cells = [f"{r.lam:g}", _fmt(r.chi_train), _fmt(r.chi_cv)]
+        if with_test:
+            cells.append(_fmt(r.chi_test))
+        cells.append("← chosen" if r.lam == fit.lam else "")
+        t.add_row(*cells)
+    return t
+
+
+def save_plot(fit: FitResult, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lams = [r.lam for r in fit.rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(lams, [r.chi_train for r in fit.rows], "o-", label="χ train")
+    if any(not math.isnan(r.chi_cv) for r in fit.rows):
+        ax.plot(lams, [r.chi_cv for r in fit.rows], "s--", label="χ cv")
+    if any(r.chi_test is not None for r in fit.rows):
+        ax.plot(
+            lams,
+            [math.nan if r.chi_test is None else r.chi_test for r in fit.rows],
+            "^-",
+            label="χ test",
+        )
+    ax.axvline(fit.lam, color="grey", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlabel("λ")
+    ax.set_ylabel("χ = L / σ²")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=path.suffix.lstrip(".").lower())
+        publish(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+
+
+@app.command("fit")
+def fit_command(
+    train: Path = typer.Argument(
+        ..., help="Training dataset (JSON Lines from `relplan collect`).", show_default=False
+    ),
+    features: str = typer.Option(
+        ..., "--features", "-f", help="F, FF2, FA or FF2A.", show_default=False
+    ),
+    output: Path = typer.Option(
+        ...,
+        "--output",
+        "-o",
+        help="Model base path: writes MODEL.npz and MODEL.json.",
+        show_default=False,
+    ),
+    lam: str = typer.Option(
+        "auto", "--lambda", help="'auto' (k-fold cross validation over the grid) or a value."
+    ),
+    lambdas: str | None = typer.Option(
+        None,
+        "--lambdas",
+        help="The λ grid, comma-separated [default: 1e-6,1e-4,0.01,0.1,1,10,100].",
+    ),
+    test: Path | None = typer.Option(None, "--test", help="Test dataset (same domain) for χ_test."),
+    folds: int = typer.Option(
+        DEFAULT_FOLDS, "--folds", "-k", min=2, help="Cross-validation folds."
+    ),
+    seed: int = typer.Option(0, "--seed", "-s", help="Seed of the fold assignment."),
+    plot: Path | None = typer.Option(
+        None, "--plot", help="Write the χ-λ curves to this figure (.png/.pdf/.svg)."
+    ),
+) -> None:
+    """Fit a ridge model with the thesis's features; print χ per λ; write the model files."""
+    try:
+        kind = parse_kind(features)
+    except LearnError as exc:
+        raise fail(exc.message, exc.hint) from None
+    value = _parse_lambda(lam)
+    grid = _parse_grid(lambdas)
+    if plot is not None:
+        if plot.suffix.lstrip(".").lower() not in PLOT_FORMATS:
+            raise fail(
+                f"--plot {plot}: unknown figure format", "use a .png, .pdf or .svg file name"
+            )
+        if not plot.parent.is_dir():
+            raise fail(f"--plot {plot}: directory {plot.parent} does not exist")
+    npz, js = model_paths(output)
+    if not npz.parent.is_dir():
+        raise fail(f"-o {output}: directory {npz.parent} does not exist", "create it first")
+    try:
+        ds = read_dataset(train)
+        ts = read_dataset(test) if test is not None else None
+        result = fit_model(ds, kind, lam=value, lambdas=grid, folds=folds, test=ts, seed=seed)
+        save_model(result.model, output)
+    except LearnError as exc:
+        raise fail(exc.message, exc.hint) from None
+    fit = result.fit
+    space = result.space
+    rows = "state-action pairs" if kind.actions else "rows (states with rollouts)"
+    out.print(
+        f"{train}: {len(ds)} states, {result.train.X.shape[0]} {rows}; {kind.value}: "
+        f"{space.n_facts} facts, {len(space.actions)} actions, {space.n_features} features "
+        f"({fit.solver} solver)",
+        markup=False,
+    )
+    if ts is not None and result.test is not None:
+        out.print(f"{test}: {len(ts)} states, {result.test.X.shape[0]} rows", markup=False)
+    out.print(chi_table(fit, ts is not None))
+    how = f"{folds}-fold cross validation" if fit.chose_by == "cv" else "--lambda"
+    out.print(
+        f"chosen λ = {fit.lam:g} (by {how}); σ² of the training targets = {fit.sigma2:.4g}",
+        markup=False,
+    )
+    out.print(f"wrote {npz} and {js}", markup=False)
+    if plot is not None:
+        try:
+            save_plot(fit, plot, f"{ds.domain}: {kind.value}")
+        except (OSError, ValueError) as exc:
+            raise fail(f"--plot {plot}: cannot write the figure ({exc})") from None
+        err.print(f"wrote {plot}", markup=False)

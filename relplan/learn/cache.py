@@ -1,0 +1,153 @@
+"""The user cache for out-of-the-box ridge heuristics.
+
+``relplan run FILE --heuristic ridge-F`` with neither ``--model`` nor ``--data`` needs
+training data and a model. They are built once per domain and recipe with the thesis's
+recipe for training data that contain dead ends (section 6.1), scaled down: a few
+exploring mc episodes (random action with probability ``explore``, stopping at the first
+dead end) plus a few greedy ones, then a fit with λ by 5-fold cross validation. Both are
+kept in the cache directory::
+
+    $RELPLAN_CACHE  or  $XDG_CACHE_HOME/relplan  or  ~/.cache/relplan
+        <domain hash>/data-<key>.jsonl
+        <domain hash>/model-<kind>-<key>.npz / .json
+
+``<key>`` hashes the recipe (and the dataset schema), so changing the recipe or relplan's
+data format never reuses stale files. The training seed is fixed (it is part of the
+recipe), so every run of a domain shares one cached model whatever its own ``--seed``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from relplan.ground.task import GroundTask
+from relplan.learn.collect import collect
+from relplan.learn.dataset import SCHEMA_VERSION, DatasetWriter, read_dataset
+from relplan.learn.errors import LearnError
+from relplan.learn.features import FeatureKind
+from relplan.learn.model import FORMAT_VERSION, RidgeModel, load_model, save_model
+from relplan.learn.train import fit_model
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How the default training set is collected and fitted."""
+
+    rollouts: int = 300
+    explore_episodes: int = 6
+    explore: float = 0.3
+    greedy_episodes: int = 4
+    folds: int = 5
+    seed: int = 0
+
+    def key(self) -> str:
+        text = json.dumps(
+            {"recipe": asdict(self), "schema": SCHEMA_VERSION, "model": FORMAT_VERSION},
+            sort_keys=True,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+DEFAULT_RECIPE = Recipe()
+
+
+def cache_root() -> Path:
+    env = os.environ.get("RELPLAN_CACHE")
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if xdg:
+        return Path(xdg).expanduser() / "relplan"
+    return Path.home() / ".cache" / "relplan"
+
+
+def cache_dir(task: GroundTask) -> Path:
+    return cache_root() / task.domain_hash[:16]
+
+
+def cached_paths(
+    task: GroundTask, kind: FeatureKind, recipe: Recipe = DEFAULT_RECIPE
+) -> tuple[Path, Path]:
+    """(dataset file, model base path) in the cache for this task, kind and recipe."""
+    d = cache_dir(task)
+    key = recipe.key()
+    return d / f"data-{key}.jsonl", d / f"model-{kind.value}-{key}"
+
+
+def collect_default_data(task: GroundTask, path: Path, recipe: Recipe = DEFAULT_RECIPE) -> int:
+    """Collect the recipe's dataset into ``path`` (atomically); returns the record count."""
+    writer = DatasetWriter(path)
+    try:
+        stats = collect(
+            task,
+            writer,
+            rollouts=recipe.rollouts,
+            episodes=recipe.explore_episodes,
+            explore=recipe.explore,
+            seed=recipe.seed,
+        )
+        stats2 = collect(
+            task,
+            writer,
+            rollouts=recipe.rollouts,
+            episodes=recipe.greedy_episodes,
+            explore=0.0,
+            seed=recipe.seed,
+            first_episode=recipe.explore_episodes,
+        )
+    except BaseException:
+        writer.discard()  # a half-collected default set must not be cached as complete
+        raise
+    writer.close()
+    return stats.records + stats2.records
+
+
+def default_model(
+    task: GroundTask,
+    kind: FeatureKind,
+    *,
+    recipe: Recipe | None = None,
+) -> tuple[RidgeModel, str]:
+    """The cached default model for ``task`` (built if missing) and a one-line report."""
+    recipe = recipe if recipe is not None else DEFAULT_RECIPE
+    data, base = cached_paths(task, kind, recipe)
+    try:
+        data.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LearnError(
+            f"cannot create the cache directory {data.parent}: {exc.strerror}",
+            "set RELPLAN_CACHE to a writable directory, or pass --model / --data",
+        ) from None
+    if base.with_name(base.name + ".json").exists():
+        try:
+            model = load_model(base)
+            if model.meta.domain_hash == task.domain_hash:
+                return model, f"using the cached default model {base}.json"
+        except LearnError:
+            pass  # a damaged cache entry is rebuilt below
+    t0 = time.perf_counter()
+    collected = ""
+    if not data.exists():
+        n = collect_default_data(task, data, recipe)
+        collected = (
+            f"collected {n} states ({recipe.explore_episodes} exploring + {recipe.greedy_episodes} "
+            f"greedy mc episodes, {recipe.rollouts} rollouts) and "
+        )
+    try:
+        ds = read_dataset(data)
+    except LearnError:
+        data.unlink(missing_ok=True)  # damaged: collect afresh
+        n = collect_default_data(task, data, recipe)
+        ds = read_dataset(data)
+    result = fit_model(ds, kind, folds=recipe.folds, seed=recipe.seed)
+    save_model(result.model, base)
+    dt = time.perf_counter() - t0
+    return result.model, (
+        f"no --model or --data given: {collected}fitted a default model "
+        f"(λ = {result.model.meta.lam:g}) in {dt:.1f} s; cached in {data.parent}"
+    )

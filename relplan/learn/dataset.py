@@ -1,0 +1,366 @@
+"""Training data: one JSON object per line, one line per state a planner visited.
+
+The schema (documented in docs/data.md) follows the thesis's data files: the state's facts
+as canonical strings, running activities with their remaining duration
+(``(grasping A1 Handle)=0.5``), the last decision as a fact
+(``decision(activate_grasping A1 Handle)``), the end flags, and every action possible in
+the state with the best and mean return its rollouts found and how many there were.
+
+Reading validates every line and names ``file:line`` for a bad one. Writing goes to a
+temporary file in the target's directory that replaces the target when the writer is
+closed -- also when it is closed by an exception such as Ctrl-C -- so the file on disk is
+always complete JSONL holding every record written so far.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+from types import TracebackType
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from relplan.ground.task import GroundTask
+from relplan.learn.errors import LearnError
+from relplan.sim import reference as R
+
+SCHEMA_VERSION = 1
+DECISION_PREFIX = "decision("
+
+
+class ActionRecord(BaseModel):
+    """One action possible in a state and what the planner's rollouts found for it."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    action: str = Field(min_length=1)  # "activate_grasping A1 Handle" or "WAIT"
+    best: float | None  # the max return over the rollouts that started with it; None if none did
+    mean: float | None  # their mean return; None if no rollout started with it
+    rollouts: int = Field(ge=0)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ActionRecord:
+        if self.rollouts == 0 and (self.best is not None or self.mean is not None):
+            raise ValueError("an action with 0 rollouts has no best/mean return (use null)")
+        if self.rollouts > 0 and (self.best is None or self.mean is None):
+            raise ValueError("an action with rollouts needs numeric best and mean returns")
+        for v in (self.best, self.mean):
+            if v is not None and not math.isfinite(v):
+                raise ValueError("returns must be finite numbers")
+        return self
+
+
+class StateRecord(BaseModel):
+    """One visited state (one JSONL line)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    v: int = SCHEMA_VERSION
+    domain: str
+    problem: str | None = None
+    domain_hash: str = Field(min_length=1)
+    episode: int = Field(ge=0)
+    step: int = Field(ge=0)
+    time: float = 0.0
+    facts: list[str]
+    success: bool = False
+    dead_end: bool = False
+    truncated: bool = False
+    actions: list[ActionRecord] = Field(default_factory=list)
+    taken: str | None = None  # the action the planner took here (None in a final state)
+    explored: bool = False  # taken at random (--explore) rather than as the best
+
+    @field_validator("v")
+    @classmethod
+    def _version(cls, v: int) -> int:
+        if v != SCHEMA_VERSION:
+            raise ValueError(
+                f"schema version {v} is not supported (this relplan reads {SCHEMA_VERSION})"
+            )
+        return v
+
+    @field_validator("facts")
+    @classmethod
+    def _facts(cls, facts: list[str]) -> list[str]:
+        for f in facts:
+            if not (f.startswith("(") or f.startswith(DECISION_PREFIX)):
+                raise ValueError(f"fact {f!r} is neither '(pred args)' nor 'decision(...)'")
+        return facts
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.dead_end or self.truncated
+
+    def value(self) -> float | None:
+        """The V target: the best return over the state's actions (None if no rollouts)."""
+        best = [a.best for a in self.actions if a.best is not None]
+        return max(best) if best else None
+
+
+def fact_key(text: str) -> str:
+    """A fact's text without its duration: ``(grasping A1 Handle)=0.5`` -> ``(grasping A1 Handle)``.
+
+    Everything after the last ``)`` is the duration (``decision(...)`` facts have none)."""
+    text = text.strip()
+    close = text.rfind(")")
+    return text[: close + 1] if close >= 0 else text
+
+
+def decision_fact(action: str) -> str:
+    """The fact that records the last decision, as in the thesis's data files."""
+    return f"{DECISION_PREFIX}{action})"
+
+
+def state_facts(task: GroundTask, state: R.State) -> list[str]:
+    """The facts of ``state`` as the dataset writes them (durations and last decision included)."""
+    facts = R.describe(task, state)
+    if state.last >= 0:
+        facts.append(decision_fact(task.decisions[state.last].name))
+    return facts
+
+
+def make_record(
+    task: GroundTask,
+    state: R.State,
+    *,
+    episode: int,
+    step: int,
+    success: bool,
+    dead_end: bool,
+    truncated: bool,
+    actions: Sequence[tuple[int, float | None, float | None, int]] = (),
+    taken: int | None = None,
+    explored: bool = False,
+) -> StateRecord:
+    """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts)."""
+    recs = []
+    for d, best, mean, n in actions:
+        n = int(n)
+        recs.append(
+            ActionRecord(
+                action=task.decisions[d].name,
+                best=None if n == 0 or best is None else float(best),
+                mean=None if n == 0 or mean is None else float(mean),
+                rollouts=n,
+            )
+        )
+    return StateRecord(
+        domain=task.name,
+        problem=task.problem,
+        domain_hash=task.domain_hash,
+        episode=episode,
+        step=step,
+        time=float(state.time),
+        facts=state_facts(task, state),
+        success=bool(success),
+        dead_end=bool(dead_end),
+        truncated=bool(truncated),
+        actions=recs,
+        taken=None if taken is None else task.decisions[taken].name,
+        explored=explored,
+    )
+
+
+# -- reading -------------------------------------------------------------------------------
+
+
+def _first_error(exc: ValidationError) -> str:
+    e = exc.errors()[0]
+    where = ".".join(str(p) for p in e.get("loc", ()))
+    msg = str(e.get("msg", "invalid value")).removeprefix("Value error, ")
+    return f"{where}: {msg}" if where else msg
+
+
+def iter_dataset(path: Path | str) -> Iterator[tuple[int, StateRecord]]:
+    """(line number, record) for every non-blank line; a bad line raises LearnError."""
+    p = Path(path)
+    try:
+        fh = p.open("r", encoding="utf-8")
+    except FileNotFoundError:
+        raise LearnError(
+            f"{p}: no such dataset file", "collect one with `relplan collect`"
+        ) from None
+    except OSError as exc:
+        raise LearnError(f"{p}: cannot read: {exc.strerror}") from None
+    with fh:
+        try:
+            for n, line in enumerate(fh, start=1):
+                if not line.strip():
+                    continue
+                try:
+                    obj = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    raise LearnError(
+                        f"{p}:{n}: not valid JSON ({exc.msg} at column {exc.colno})",
+                        "one JSON object per line; was the file cut off or edited?",
+                    ) from None
+                if not isinstance(obj, dict):
+                    raise LearnError(f"{p}:{n}: expected a JSON object, found {type(obj).__name__}")
+                try:
+                    yield n, StateRecord.model_validate(obj)
+                except ValidationError as exc:
+                    raise LearnError(
+                        f"{p}:{n}: invalid record: {_first_error(exc)}", "see docs/data.md"
+                    ) from None
+        except UnicodeDecodeError:
+            raise LearnError(f"{p}: not a UTF-8 text file", "a dataset is JSON Lines") from None
+
+
+class Dataset(BaseModel):
+    """The records of one dataset file, all from one domain."""
+
+    model_config = ConfigDict(frozen=True)
+
+    path: str
+    records: list[StateRecord]
+
+    @property
+    def domain(self) -> str:
+        return self.records[0].domain
+
+    @property
+    def domain_hash(self) -> str:
+        return self.records[0].domain_hash
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    @property
+    def n_pairs(self) -> int:
+        """State-action pairs with at least one rollout (the rows of FA / FF2A)."""
+        return sum(1 for r in self.records for a in r.actions if a.rollouts > 0)
+
+
+def read_dataset(path: Path | str, *, allow_empty: bool = False) -> Dataset:
+    """Read and validate a whole dataset; every record must come from the same domain."""
+    records: list[StateRecord] = []
+    first: StateRecord | None = None
+    for n, rec in iter_dataset(path):
+        if first is None:
+            first = rec
+        elif rec.domain_hash != first.domain_hash:
+            raise LearnError(
+                f"{path}:{n}: record from domain {rec.domain!r} (hash {rec.domain_hash[:12]}) in a "
+                f"file whose first record is from {first.domain!r} (hash {first.domain_hash[:12]})",
+                "keep one domain per dataset file",
+            )
+        records.append(rec)
+    if not records and not allow_empty:
+        raise LearnError(f"{path}: the dataset is empty", "collect data with `relplan collect`")
+    return Dataset(path=str(path), records=records)
+
+
+# -- writing -------------------------------------------------------------------------------
+
+
+def publish(tmp: Path | str, path: Path | str) -> None:
+    """Rename a finished temp file over ``path``, with ordinary file permissions
+    (``mkstemp`` creates files readable by their owner only)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
+class DatasetWriter:
+    """Writes records to a temp file next to ``path`` and renames it over ``path`` on close.
+
+    With ``append`` the existing file is validated and copied first, and new records must
+    come from the same domain. Closing on an exception (Ctrl-C included) still commits the
+    records written so far, so the target is always a valid, complete file.
+    """
+
+    def __init__(self, path: Path | str, *, append: bool = False):
+        self.path = Path(path)
+        self.count = 0  # records written by this writer
+        self.existing = 0  # records kept from the file appended to
+        self.existing_domain: str | None = None
+        self.next_episode = 0  # one more than the highest episode number in the file
+        self._hash: str | None = None
+        self._closed = False
+        directory = self.path.parent if str(self.path.parent) else Path(".")
+        if not directory.is_dir():
+            raise LearnError(
+                f"{self.path}: directory {directory} does not exist", "create it first"
+            )
+        old = b""
+        if append and self.path.exists():
+            ds = read_dataset(self.path, allow_empty=True)
+            self.existing = len(ds)
+            if ds.records:
+                self._hash = ds.domain_hash
+                self.existing_domain = ds.domain
+                self.next_episode = max(r.episode for r in ds.records) + 1
+            old = self.path.read_bytes()
+            if old and not old.endswith(b"\n"):
+                old += b"\n"
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=directory)
+        self._tmp = Path(tmp)
+        self._fh = os.fdopen(fd, "wb")
+        self._fh.write(old)
+        self._fh.flush()
+
+    @property
+    def domain_hash(self) -> str | None:
+        """The domain hash of the records in the file (None while it is empty)."""
+        return self._hash
+
+    def write(self, record: StateRecord) -> None:
+        if self._closed:
+            raise RuntimeError("writer is closed")
+        if self._hash is None:
+            self._hash = record.domain_hash
+        elif record.domain_hash != self._hash:
+            raise LearnError(
+                f"{self.path}: cannot add records of domain {record.domain!r} to a dataset of "
+                f"another domain (hash {self._hash[:12]})",
+                "write to a new file instead of --append",
+            )
+        self._fh.write(record.model_dump_json(exclude_defaults=False).encode("utf-8") + b"\n")
+        self._fh.flush()
+        self.count += 1
+
+    def write_all(self, records: Iterable[StateRecord]) -> None:
+        for r in records:
+            self.write(r)
+
+    def close(self) -> None:
+        """Commit: make the target hold everything written (atomically)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        publish(self._tmp, self.path)
+
+    def discard(self) -> None:
+        """Drop the temp file and leave the target untouched."""
+        if self._closed:
+            return
+        self._closed = True
+        self._fh.close()
+        self._tmp.unlink(missing_ok=True)
+
+    def __enter__(self) -> DatasetWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        # Every completed record is worth keeping, also when the run was interrupted.
+        self.close()
+
+
+def write_dataset(path: Path | str, records: Iterable[StateRecord], *, append: bool = False) -> int:
+    """Write (or append) records atomically; returns how many were written."""
+    with DatasetWriter(path, append=append) as w:
+        w.write_all(records)
+        return w.count

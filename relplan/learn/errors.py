@@ -1,0 +1,18 @@
+"""The one exception type of the learning layer.
+
+Every problem with a dataset, a model file or a fit is a :class:`LearnError` carrying a
+plain-words message (what and where) and a hint (how to fix it); the CLI prints both and
+exits 1, library callers can catch it.
+"""
+
+from __future__ import annotations
+
+
+class LearnError(Exception):
+    def __init__(self, message: str, hint: str = ""):
+        super().__init__(message)
+        self.message = message
+        self.hint = hint
+
+    def __str__(self) -> str:
+        return self.message + (f" (hint: {self.hint})" if self.hint else "")

@@ -1,0 +1,102 @@
+"""Dataset -> features -> ridge -> model: the one function ``relplan fit``, the ridge
+heuristics and the cache all call."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from relplan.learn.dataset import Dataset
+from relplan.learn.errors import LearnError
+from relplan.learn.features import Design, FeatureKind, FeatureSpace
+from relplan.learn.model import RidgeModel, TrainingInfo
+from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult, fit_ridge
+
+
+@dataclass
+class TrainResult:
+    model: RidgeModel
+    fit: FitResult
+    space: FeatureSpace
+    train: Design
+    test: Design | None
+
+
+def fit_model(
+    train: Dataset,
+    kind: FeatureKind,
+    *,
+    lam: float | None = None,
+    lambdas: Sequence[float] = DEFAULT_LAMBDAS,
+    folds: int = DEFAULT_FOLDS,
+    test: Dataset | None = None,
+    seed: int = 0,
+) -> TrainResult:
+    """Fit ``kind`` on ``train`` (λ by ``folds``-fold CV unless ``lam`` is given).
+
+    The fact and action lists come from the training data only; a test set must be from
+    the same domain and is encoded with the training lists.
+    """
+    if not train.records:
+        raise LearnError(
+            f"{train.path}: the dataset is empty", "collect data with `relplan collect`"
+        )
+    if test is not None and test.records and test.domain_hash != train.domain_hash:
+        raise LearnError(
+            f"{test.path}: the test data come from domain {test.domain!r} "
+            f"(hash {test.domain_hash[:12]}), "
+            f"the training data from {train.domain!r} (hash {train.domain_hash[:12]})",
+            "collect the test set on the same domain as the training set",
+        )
+    space = FeatureSpace.from_records(kind, train.records)
+    if kind.actions and not space.actions:
+        raise LearnError(
+            f"{train.path}: no state lists any action, so {kind.value} has nothing to learn from",
+            "collect the data with `relplan collect` (it records every applicable action)",
+        )
+    d_train = space.design(train.records, what=f"training data {train.path}")
+    d_test = space.design(test.records, what=f"test data {test.path}") if test is not None else None
+    fit = fit_ridge(
+        d_train.X,
+        d_train.y,
+        lambdas=lambdas,
+        lam=lam,
+        k=folds,
+        groups=d_train.groups,
+        X_test=None if d_test is None else d_test.X,
+        y_test=None if d_test is None else d_test.y,
+        rng=np.random.default_rng(seed),
+    )
+    row = fit.row(fit.lam)
+    info = TrainingInfo(
+        dataset=train.path,
+        records=len(train.records),
+        rows=int(d_train.X.shape[0]),
+        sigma2=_finite(fit.sigma2),
+        chi_train=_finite(row.chi_train),
+        chi_cv=_finite(row.chi_cv),
+        chi_test=_finite(row.chi_test),
+        test_dataset=None if test is None else test.path,
+        solver=fit.solver,
+        chose_lambda_by=fit.chose_by,
+        folds=folds,
+        seed=seed,
+    )
+    first = train.records[0]
+    model = RidgeModel.create(
+        space,
+        fit.coef,
+        fit.intercept,
+        fit.lam,
+        domain=first.domain,
+        domain_hash=first.domain_hash,
+        problem=first.problem,
+        training=info,
+    )
+    return TrainResult(model, fit, space, d_train, d_test)
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not np.isfinite(v) else float(v)

@@ -1,0 +1,135 @@
+"""The ridge-* heuristics: batched evaluation agrees with the model on dataset rows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from relplan.learn import cache
+from relplan.learn.collect import final_record, step_record
+from relplan.learn.features import FeatureKind
+from relplan.learn.heuristic import RidgeHeuristic, make_ridge_heuristic
+from relplan.learn.model import save_model
+from relplan.learn.train import fit_model
+from relplan.plan.episode import run_episode
+from relplan.plan.heuristic import Heuristic, HeuristicError, HeuristicRequest, make_heuristic
+from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.sim import make_simulator
+from relplan.sim.batch import BatchState
+
+
+@pytest.fixture(scope="module")
+def episode(toolbox):
+    """States of a fresh exploring episode (not the training data) with their records."""
+    planner = MCPlanner(toolbox, MCOptions(rollouts=30))
+    result = run_episode(toolbox, planner, seed=11, explore=0.5, keep_records=True)
+    states = [r.state for r in result.records] + [result.final_state]
+    records = [step_record(toolbox, 0, r) for r in result.records] + [final_record(toolbox, result)]
+    return states, records, result
+
+
+@pytest.mark.parametrize("kind", list(FeatureKind))
+def test_batched_values_equal_the_model_on_records(toolbox, toolbox_dataset, episode, kind) -> None:
+    states, records, result = episode
+    model = fit_model(toolbox_dataset, kind, lam=0.1).model
+    h = RidgeHeuristic(model, toolbox)
+    assert isinstance(h, Heuristic)
+    assert h.kind == ("action" if kind.actions else "state")
+    live = states[:-1]  # the final state is done (worth 0)
+    bs = BatchState.from_states(toolbox, live)
+    app = make_simulator(toolbox).applicable(bs)
+    d = model.space.design(records[:-1])
+    pred = np.asarray(d.X @ model.coef).ravel() + model.intercept
+    if kind.actions:
+        q = h.action_values(bs, app)
+        assert q.shape == (len(live), toolbox.n_decisions)
+        assert np.isneginf(q[~app]).all()
+        # design rows follow the records' action order: applicable decisions by index
+        expect = [q[g, toolbox.decision_index(a)] for g, r in enumerate(records[:-1])
+                  for a in (x.action for x in r.actions if x.best is not None)]  # fmt: skip
+        assert np.allclose(expect, pred, atol=1e-9)
+        assert np.allclose(h.state_values(bs, app), np.where(app, q, -np.inf).max(axis=1))
+    else:
+        v = h.state_values(bs, app)
+        assert np.allclose(v, pred, atol=1e-9)
+        with pytest.raises(NotImplementedError):
+            h.action_values(bs, app)
+    # done rows are worth 0
+    final = BatchState.from_states(toolbox, [states[-1]])
+    final.success[:] = result.success
+    final.dead_end[:] = result.dead_end
+    final.truncated[:] = result.truncated
+    assert final.done[0]
+    assert h.state_values(final, make_simulator(toolbox).applicable(final)).tolist() == [0.0]
+
+
+def test_facts_the_model_never_saw_count_as_absent(toolbox, toolbox_dataset) -> None:
+    model = fit_model(toolbox_dataset, FeatureKind.F, lam=0.1).model
+    h = RidgeHeuristic(model, toolbox)
+    unseen = [i for i, f in enumerate(toolbox.facts) if f not in model.space.facts]
+    assert unseen, "toolbox has facts a small dataset never visits"
+    bs = BatchState.empty(2, toolbox.n_facts)
+    bs.facts[1, unseen] = True
+    v = h.state_values(bs, np.ones((2, toolbox.n_decisions), dtype=bool))
+    assert v[0] == v[1] == pytest.approx(model.intercept)
+    assert 0 < h.coverage < 1
+
+
+def test_factory_with_model_file(tmp_path: Path, toolbox, toolbox_dataset) -> None:
+    model = fit_model(toolbox_dataset, FeatureKind.FA).model
+    save_model(model, tmp_path / "fa")
+    h = make_heuristic("ridge-FA", HeuristicRequest(task=toolbox, model=tmp_path / "fa.json"))
+    assert isinstance(h, RidgeHeuristic) and h.kind == "action"
+    with pytest.raises(HeuristicError, match="has features FA"):
+        make_heuristic("ridge-F", HeuristicRequest(task=toolbox, model=tmp_path / "fa"))
+    other = toolbox.__class__(**{**toolbox.__dict__, "domain_hash": "f" * 16})
+    with pytest.raises(HeuristicError, match="was trained on domain") as exc:
+        make_heuristic("ridge-FA", HeuristicRequest(task=other, model=tmp_path / "fa"))
+    assert "--force" in (exc.value.hint or "")
+    make_heuristic("ridge-FA", HeuristicRequest(task=other, model=tmp_path / "fa", force=True))
+
+
+def test_factory_with_data_file(toolbox, toolbox_data: Path, capsys) -> None:
+    h = make_ridge_heuristic("ridge-F", HeuristicRequest(task=toolbox, data=toolbox_data))
+    assert h.kind == "state" and "fitted on" in capsys.readouterr().err
+    other = toolbox.__class__(**{**toolbox.__dict__, "domain_hash": "f" * 16})
+    with pytest.raises(HeuristicError, match="the data come from domain"):
+        make_ridge_heuristic("ridge-F", HeuristicRequest(task=other, data=toolbox_data))
+    with pytest.raises(HeuristicError, match="not a ridge heuristic"):
+        make_ridge_heuristic("lasso-F", HeuristicRequest(task=toolbox, data=toolbox_data))
+
+
+def test_factory_default_model_is_built_once_and_cached(
+    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
+    small = cache.Recipe(rollouts=20, explore_episodes=2, greedy_episodes=1)
+    monkeypatch.setattr(cache, "DEFAULT_RECIPE", small)
+    h = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
+    first = capsys.readouterr().err
+    assert "no --model or --data given" in first and "cached in" in first
+    assert len(first.strip().splitlines()) == 1
+    data, base = cache.cached_paths(toolbox, FeatureKind.F, small)
+    assert data.exists() and base.with_name(base.name + ".npz").exists()
+    assert str(data).startswith(str(tmp_path / "cache"))
+    h2 = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
+    assert "using the cached default model" in capsys.readouterr().err
+    assert np.array_equal(h.model.coef, h2.model.coef)
+    # another kind reuses the cached data, a quiet request says nothing
+    make_heuristic("ridge-FA", HeuristicRequest(task=toolbox, quiet=True))
+    assert capsys.readouterr().err == ""
+    assert len(list(data.parent.glob("data-*.jsonl"))) == 1
+
+
+def test_cache_root_resolution(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "a"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "b"))
+    assert cache.cache_root() == tmp_path / "a"
+    monkeypatch.delenv("RELPLAN_CACHE")
+    assert cache.cache_root() == tmp_path / "b" / "relplan"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache.cache_root() == tmp_path / "home" / ".cache" / "relplan"
+    assert cache.Recipe().key() != cache.Recipe(rollouts=7).key()
