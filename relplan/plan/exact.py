@@ -61,7 +61,7 @@ class StateSpaceTooLarge(SolverError):
     def __init__(self, limit: int, expanded: int):
         super().__init__(
             f"the reachable state space has more than {limit:,} states "
-            f"(stopped after expanding {expanded:,})",
+            f"({expanded:,} of them expanded when the limit was hit)",
             "raise --max-states (memory grows by roughly 1 kB per state), or solve a smaller "
             "problem",
         )
@@ -256,15 +256,21 @@ def almost_sure(
 
 @dataclass
 class Convergence:
+    """How an iterative figure was computed: the iterations run, the last change, whether it
+    fell below the tolerance, and whether the iterates were then replaced by the exact value
+    of their greedy policy (a linear solve that passed the Bellman check)."""
+
     iterations: int
     residual: float
     converged: bool
+    exact: bool = False
 
     def to_json(self) -> dict[str, Any]:
         return {
             "iterations": self.iterations,
             "residual": self.residual,
             "converged": self.converged,
+            "exact": self.exact,
         }
 
 
@@ -550,7 +556,8 @@ def _reach_probability(
             if res < tol:
                 break
     qp = space.sa_sum(space.tr_prob * prob[space.tr_next])
-    return prob, qp, Convergence(it, res, res < tol)
+    # without undecided states the graph analyses alone gave every probability exactly
+    return prob, qp, Convergence(it, res, res < tol, exact=not free.any())
 
 
 def _ssp_decisions(
@@ -565,6 +572,7 @@ def _ssp_decisions(
     cost = np.zeros(space.n_states)
     it, res, stop = 0, 0.0, 1e-9
     qe = np.full(space.n_pairs, np.inf)
+    polished = False
     if live.any():
         while it < max_iter:
             it += 1
@@ -575,10 +583,10 @@ def _ssp_decisions(
             if res < stop * max(1.0, float(np.max(cost[live]))):
                 break
         qe = np.where(keep, 1.0 + space.sa_sum(probs * cost[space.tr_next]), np.inf)
-        cost, qe = _polish_ssp(space, keep, probs, live, cost, qe)
+        cost, qe, polished = _polish_ssp(space, keep, probs, live, cost, qe)
     cost[~region] = np.inf
     scale = max(1.0, float(np.max(cost, where=live, initial=0.0)))
-    return cost, qe, Convergence(it, res, res < stop * scale)
+    return cost, qe, Convergence(it, res, res < stop * scale, polished)
 
 
 def _polish_ssp(
@@ -588,24 +596,24 @@ def _polish_ssp(
     live: np.ndarray,
     cost: np.ndarray,
     qe: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """The exact expected decisions of the greedy (argmin) policy, when they pass the
-    Bellman check; otherwise the iterates."""
+    Bellman check; otherwise the iterates (and False)."""
     pairs = _greedy_pairs(space, -qe, np.zeros(space.n_pairs))
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
             exact = _evaluate_policy(space, pairs, live, 1.0, probs, np.ones(len(probs)))
         except (RuntimeError, ValueError):
-            return cost, qe
+            return cost, qe, False
     if not np.all(np.isfinite(exact[live])):
-        return cost, qe
+        return cost, qe, False
     q2 = np.where(keep, 1.0 + space.sa_sum(probs * exact[space.tr_next]), np.inf)
     check = np.where(live, space.state_reduce(q2, np.minimum, np.inf), 0.0)
     scale = max(1.0, float(np.max(exact[live])))
     if np.max(np.abs(check[live] - exact[live])) > 1e-8 * scale:
-        return cost, qe
-    return exact, q2
+        return cost, qe, False
+    return exact, q2, True
 
 
 def _evaluate_policy(
@@ -731,34 +739,34 @@ def _polish(
     tiebreak: np.ndarray,
     tol: float,
     conv: Convergence,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """Replace the value-iteration values by the exact value of the greedy policy (a sparse
     linear solve) when that policy is proper and its value passes the Bellman check: the
     figures then carry no iteration error. Otherwise keep the iterates."""
     if not conv.converged:
-        return value, q
+        return value, q, False
     region = np.isfinite(value)
     pairs = _greedy_pairs(space, q, tiebreak)
     pairs[~region] = -1
     if gamma >= 1.0 and np.any(np.isinf(tiebreak[pairs[region & ~space.terminal]])):
-        return value, q  # the greedy policy may loop forever: no unique linear solution
+        return value, q, False  # the greedy policy may loop forever: no unique linear solution
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
             exact = _evaluate_policy(space, pairs, region & ~space.terminal, gamma)
         except (RuntimeError, ValueError):
-            return value, q
+            return value, q, False
     exact[~region] = -np.inf
     if not np.all(np.isfinite(exact[region])):
-        return value, q
+        return value, q, False
     safe = np.where(region, exact, 0.0)
     q2 = space.sa_sum(space.tr_prob * (space.tr_reward + gamma * safe[space.tr_next]))
     q2 = np.where(np.isfinite(q), q2, -np.inf)
     check = np.where(space.terminal, 0.0, space.state_reduce(q2, np.maximum, 0.0))
     scale = max(1.0, float(np.max(np.abs(exact[region]), initial=0.0)))
     if np.max(np.abs(check[region] - exact[region]), initial=0.0) > 10 * tol * scale:
-        return value, q
-    return exact, q2
+        return value, q, False
+    return exact, q2, True
 
 
 def _conditioned_probs(
@@ -787,7 +795,7 @@ def _solve_infinite(
     best = value[space.sa_state]
     optimal = np.isfinite(q) & (q >= best - TIE * np.maximum(1.0, np.abs(best)))
     _, q_end, _ = _ssp_decisions(space, optimal, space.tr_prob, space.terminal, max_iter)
-    value, q = _polish(space, task.options.discount, value, q, q_end, tol, conv_v)
+    value, q, conv_v.exact = _polish(space, task.options.discount, value, q, q_end, tol, conv_v)
     sol.update(
         values=value,
         q=q,
