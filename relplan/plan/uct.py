@@ -75,7 +75,7 @@ class Node:
     w: np.ndarray  # (D,) sum of their returns
     best: np.ndarray  # (D,) max return
     virtual: np.ndarray  # (D,) int64 simulations of the current wave still under way
-    total: int = 0
+    total: int = 0  # simulations that reached this state (creation included)
     # action -> resulting-state key -> (child, reward of the transition)
     children: dict[int, dict[bytes, tuple[Node, float]]] = field(default_factory=dict)
 
@@ -223,7 +223,8 @@ class UCTPlanner:
                 elif not hit[0].terminal:
                     at[i] = hit[0]
                     go_on.append(j)
-                # else: a known end of the episode, worth nothing beyond its reward
+                else:  # a known end of the episode, worth nothing beyond its reward
+                    hit[0].total += 1
             if fresh:
                 firsts = [js[0] for _, js in fresh.values()]
                 new_rows = rows.take(firsts)
@@ -231,6 +232,7 @@ class UCTPlanner:
                 for k, ((_, a, key), (node, js)) in enumerate(fresh.items()):
                     child = Node.make(new_rows.take([k]), app[k])
                     node.children[a][key] = (child, float(rewards[js[0]]))
+                    child.total = len(js)  # every simulation that arrived here visited it
                     if not child.terminal:
                         for j in js:
                             leaves.append(int(active[j]))
