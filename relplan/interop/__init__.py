@@ -1,0 +1,1 @@
+"""Interoperability: import rai FOL_World files, export PDDL."""

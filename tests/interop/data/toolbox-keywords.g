@@ -1,0 +1,4 @@
+## syntactic keywords of FOL_World
+QUIT
+WAIT
+Terminate
