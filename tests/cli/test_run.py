@@ -1,0 +1,111 @@
+"""`relplan run`: text and JSON reports, determinism, trace, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from relplan.cli import app
+
+DOMAINS = Path(__file__).resolve().parents[2] / "domains"
+TOOLBOX = str(DOMAINS / "toolbox.rules")
+runner = CliRunner()
+
+
+def _json(args: list[str]) -> dict:
+    result = runner.invoke(app, ["run", *args, "--format", "json", "-q"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def _without_seconds(report: dict) -> dict:
+    report = dict(report)
+    report.pop("seconds_per_decision")
+    report["episodes"] = [
+        {k: v for k, v in e.items() if k != "seconds"} for e in report["episodes"]
+    ]
+    return report
+
+
+def test_json_report_shape_and_figures() -> None:
+    report = _json(
+        [TOOLBOX, "--planner", "mc", "--rollouts", "20", "--episodes", "3", "--seed", "1"]
+    )
+    for key in ("episodes", "success_rate", "mean_steps", "sd_steps", "seconds_per_decision"):
+        assert key in report
+    assert len(report["episodes"]) == 3
+    for e in report["episodes"]:
+        assert set(e) >= {"success", "dead_end", "steps", "return", "seconds"}
+        assert e["steps"] >= 1 and e["seconds"] >= 0
+    ok = [e["steps"] for e in report["episodes"] if e["success"]]
+    assert report["success_rate"] == pytest.approx(len(ok) / 3)
+    if ok:
+        assert report["mean_steps"] == pytest.approx(sum(ok) / len(ok))
+    else:
+        assert report["mean_steps"] is None
+    assert report["planner"] == "mc" and report["rollouts"] == 20
+
+
+def test_same_seed_same_numbers() -> None:
+    args = [TOOLBOX, "--planner", "uct", "--rollouts", "15", "--episodes", "2", "--seed", "7"]
+    assert _without_seconds(_json(args)) == _without_seconds(_json(args))
+    other = _json([*args[:-1], "8"])
+    assert _without_seconds(other) != _without_seconds(_json(args))
+
+
+def test_text_report_and_trace() -> None:
+    result = runner.invoke(
+        app, ["run", TOOLBOX, "--planner", "random", "--episodes", "2", "--seed", "0", "--trace"]
+    )
+    assert result.exit_code == 0, result.output
+    out = result.stdout
+    assert "ep 0 step 0:" in out and "success rate" in out and "dead ends" in out
+    assert "planning time / decision" in out
+
+
+def test_json_trace_has_q_estimates() -> None:
+    report = _json([TOOLBOX, "--rollouts", "20", "--episodes", "1", "--trace"])
+    trace = report["episodes"][0]["trace"]
+    assert len(trace) == report["episodes"][0]["steps"]
+    first = trace[0]
+    assert first["step"] == 0 and first["action"] in first["actions"]
+    visits = sum(a["visits"] for a in first["actions"].values())
+    assert visits == 20
+
+
+def test_exact_heuristic_run() -> None:
+    pytest.importorskip("relplan.plan.exact")
+    report = _json(
+        [TOOLBOX, "--heuristic", "exact", "--depth", "1", "--backup", "mean",
+         "--first-action", "round-robin", "--rollouts", "30", "--episodes", "3", "--seed", "2"]
+    )  # fmt: skip
+    assert report["success_rate"] == 1.0
+    assert report["mean_steps"] < 17
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--heuristic", "nonesuch"], "unknown heuristic 'nonesuch'"),
+        (["--heuristic", "exact", "--model", "/nonexistent/model.npz"], "no such file"),
+        (["--depth", "0"], "depth must be at least 1"),
+        (["--planner", "uct", "--thesis-terminal"], "--thesis-terminal is an mc option"),
+        (["--episodes", "0"], "--episodes must be at least 1"),
+        (["--rollouts", "0"], "--rollouts must be at least 1"),
+    ],
+)
+def test_bad_input_is_a_clear_error(args: list[str], message: str) -> None:
+    # later flags override the defaults given first (click keeps the last value)
+    result = runner.invoke(app, ["run", TOOLBOX, "--episodes", "1", "--rollouts", "5", *args])
+    assert result.exit_code == 1, result.output
+    assert message in result.output
+    assert "Traceback" not in result.output
+
+
+def test_missing_domain_file() -> None:
+    result = runner.invoke(app, ["run", "/nonexistent/x.rules"])
+    assert result.exit_code == 1
+    assert "does not exist" in result.output
