@@ -89,11 +89,13 @@ class Step:
 
 
 def holds(c: Conjunction, facts: frozenset[int] | set[int]) -> bool:
-    return all(f in facts for f in c.pos) and not any(f in facts for f in c.neg)
+    """Every positive fact present, no negative one."""
+    return facts.issuperset(c.pos) and facts.isdisjoint(c.neg)
 
 
 def is_applicable(rule: GroundRule, facts: frozenset[int] | set[int]) -> bool:
-    return all(f in facts for f in rule.pre_pos) and not any(f in facts for f in rule.pre_neg)
+    """Every positive precondition present, no negative one."""
+    return facts.issuperset(rule.pre_pos) and facts.isdisjoint(rule.pre_neg)
 
 
 def applicable(task: GroundTask, state: State) -> list[int]:
@@ -111,9 +113,7 @@ def choose_outcome(probabilities: Sequence[float], u: float) -> int:
     return len(probabilities) - 1
 
 
-def apply_effects(
-    facts: set[int], timers: dict[int, float], effects: Sequence[Effect]
-) -> None:
+def apply_effects(facts: set[int], timers: dict[int, float], effects: Sequence[Effect]) -> None:
     """Apply effects that happen together: all deletes, then all adds, then all starts
     (the longest duration wins when two effects start the same activity)."""
     for e in effects:
@@ -166,7 +166,9 @@ def chain(task: GroundTask, facts: set[int], timers: dict[int, float], draws: Dr
         rounds += 1
 
 
-def step_reward(task: GroundTask, facts: frozenset[int], duration: float, success: bool, dead_end: bool) -> float:
+def step_reward(
+    task: GroundTask, facts: frozenset[int], duration: float, success: bool, dead_end: bool
+) -> float:
     o = task.options
     r = -o.step_cost - o.time_cost * duration
     for term in task.reward_terms:

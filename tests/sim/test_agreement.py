@@ -1,0 +1,118 @@
+"""Agreement: the fast engine and the reference interpreter, replayed in lockstep on every
+whole task in `domains/` with the same random decisions and outcome draws."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from relplan.ground import GroundTask, ground
+from relplan.lang.load import load_file
+from relplan.sim.batch import BatchState, RecordingDraws, ReferenceBatch, RngBatchDraws
+from relplan.sim.engine import FastEngine
+from relplan.sim.episodes import random_decisions
+
+DOMAINS = Path(__file__).resolve().parents[2] / "domains"
+FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
+
+
+def whole_tasks() -> list[Path]:
+    """Every `domains/**/*.rules` that is a whole task (shared fragments in `lib/` aside)."""
+    return sorted(
+        p for p in DOMAINS.rglob("*.rules") if "lib" not in p.relative_to(DOMAINS).parts[:-1]
+    )
+
+
+def load_task(path: Path) -> GroundTask:
+    result = load_file(path)
+    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
+    return ground(result.domain)
+
+
+class Replay:
+    """Hands out recorded draws in order, checking that they are asked for identically."""
+
+    def __init__(self, log: list[tuple[str, np.ndarray]]):
+        self.log = list(log)
+        self.i = 0
+
+    def _next(self, kind: str, shape: tuple[int, ...]) -> np.ndarray:
+        assert self.i < len(self.log), f"reference asked for an extra {kind} draw"
+        k, u = self.log[self.i]
+        self.i += 1
+        assert (k, u.shape) == (kind, shape), f"draw order differs: {k}{u.shape} vs {kind}{shape}"
+        return u
+
+    def decision(self, n: int) -> np.ndarray:
+        return self._next("decision", (n,))
+
+    def round(self, n: int, rules: int) -> np.ndarray:
+        return self._next("round", (n, rules))
+
+    def finish(self) -> None:
+        assert self.i == len(self.log), "the reference used fewer draws than the engine"
+
+
+def assert_same(a: BatchState, b: BatchState, where: str) -> None:
+    for f in FIELDS:
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.shape == y.shape and np.array_equal(x, y), f"{where}: `{f}` differs"
+
+
+def replay(task: GroundTask, n: int, seed: int) -> dict[str, int]:
+    """Run ``n`` random episodes in both engines with the same decisions and draws;
+    assert equal applicable sets, states, rewards and end flags after every step."""
+    fast, ref = FastEngine(task), ReferenceBatch(task)
+    rng = np.random.default_rng(seed)
+    policy = np.random.default_rng(seed + 1)
+    rec = RecordingDraws(RngBatchDraws(rng))
+    bf = fast.reset(n, rec)
+    r = Replay(rec.log)
+    br = ref.reset(n, r)
+    r.finish()
+    assert_same(bf, br, "reset")
+    steps = 0
+    while not bf.done.all():
+        app = fast.applicable(bf)
+        assert np.array_equal(app, ref.applicable(br)), f"step {steps}: applicable sets differ"
+        decisions = random_decisions(app, policy)
+        rec.log.clear()
+        rew_f = fast.step(bf, decisions, rec)
+        r = Replay(rec.log)
+        rew_r = ref.step(br, decisions, r)
+        r.finish()
+        assert np.array_equal(rew_f, rew_r), f"step {steps}: rewards differ"
+        assert_same(bf, br, f"step {steps}")
+        steps += 1
+    return {
+        "steps": steps,
+        "success": int(bf.success.sum()),
+        "dead_end": int(bf.dead_end.sum()),
+        "truncated": int(bf.truncated.sum()),
+        "decisions": int(bf.steps.sum()),
+    }
+
+
+EPISODES = 1000
+BATCHES = 4
+
+
+@pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: str(p.relative_to(DOMAINS)))
+def test_fast_engine_agrees_with_reference(path: Path) -> None:
+    task = load_task(path)
+    per = EPISODES // BATCHES
+    total = {"success": 0, "dead_end": 0, "truncated": 0, "decisions": 0}
+    for k in range(BATCHES):
+        stats = replay(task, per, seed=1000 * k + 7)
+        for key in total:
+            total[key] += stats[key]
+    # Every episode ended, one way or another, and decisions were really taken.
+    assert total["success"] + total["dead_end"] + total["truncated"] == EPISODES
+    assert total["decisions"] >= EPISODES
+
+
+def test_corpus_is_found() -> None:
+    names = {p.name for p in whole_tasks()}
+    assert {"toolbox.rules", "toolbox-horizon.rules"} <= names
