@@ -1,0 +1,136 @@
+"""Planning speed: time per decision of `mc` (and `uct`) on the fast engine and on the reference.
+
+    python benchmarks/bench_planner.py            # full run (a few minutes on 2 shared cores)
+    python benchmarks/bench_planner.py --quick    # fewer decisions, smaller N on the reference
+    python benchmarks/bench_planner.py --json out.json
+
+Measured, in one run so that the ratios compare like with like on a noisy machine:
+
+- mc at N = 10, 100, 1000 rollouts per decision on toolbox-horizon.rules (rollouts run to
+  the goal or the 100-decision horizon, as the C++ original) and on toolbox.rules (rollouts
+  also stop at dead ends), on the fast engine;
+- the same planner driven by the reference interpreter (smaller N), and the ratio;
+- uct at N = 100 on toolbox.rules (per-simulation Python tree code, batched in waves);
+- 100 episodes of mc at N = 100 on toolbox.rules, wall time.
+
+Decisions are those of real episodes (planning time only, the real steps excluded), so
+the states are the ones a planner meets. Targets (issue 4): at most 5 ms per decision at
+N = 100, and 100 episodes at N = 100 in under 30 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from relplan.ground import ground
+from relplan.lang.load import load_file
+from relplan.plan.episode import run_episode, run_episodes
+from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.plan.protocol import make_simulator_for
+from relplan.plan.uct import UCTOptions, UCTPlanner
+
+DOMAINS = Path(__file__).resolve().parents[1] / "domains"
+TARGET_MS_N100 = 5.0
+TARGET_EPISODES_S = 30.0
+
+
+def per_decision(task, planner, engine: str, min_decisions: int, seed: int = 0) -> dict:
+    """Planning seconds per decision over whole episodes until ``min_decisions`` were made."""
+    sim = make_simulator_for(task, engine)
+    decisions, seconds, episodes = 0, 0.0, 0
+    while decisions < min_decisions:
+        res = run_episode(task, planner, seed, episodes, simulator=sim, keep_records=False)
+        decisions += res.steps
+        seconds += res.seconds
+        episodes += 1
+    return {"ms_per_decision": 1000 * seconds / decisions, "decisions": decisions}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer decisions, smaller reference N")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = ap.parse_args()
+    quick = args.quick
+    rows: list[dict] = []
+
+    def report(row: dict) -> None:
+        rows.append(row)
+        ratio = f"  x{row['ratio']:.1f} vs fast" if "ratio" in row else ""
+        print(
+            f"{row['domain']:<16} {row['planner']:<4} N={row['rollouts']:<5} {row['engine']:<9} "
+            f"{row['ms_per_decision']:9.2f} ms/decision  ({row['decisions']} decisions){ratio}",
+            flush=True,
+        )
+
+    for name in ("toolbox-horizon", "toolbox"):
+        task = ground(load_file(DOMAINS / f"{name}.rules").domain)
+        fast: dict[int, float] = {}
+        for n in (10, 100, 1000):
+            planner = MCPlanner(task, MCOptions(rollouts=n), engine="fast")
+            need = {10: 60, 100: 40, 1000: 14}[n] // (2 if quick else 1)
+            r = per_decision(task, planner, "fast", need)
+            fast[n] = r["ms_per_decision"]
+            report({"domain": name, "planner": "mc", "rollouts": n, "engine": "fast", **r})
+        for n in (10,) if quick else (10, 100):
+            planner = MCPlanner(task, MCOptions(rollouts=n), engine="reference")
+            r = per_decision(task, planner, "reference", 10 if quick else 20)
+            r["ratio"] = r["ms_per_decision"] / fast[n]
+            report({"domain": name, "planner": "mc", "rollouts": n, "engine": "reference", **r})
+
+    toolbox = ground(load_file(DOMAINS / "toolbox.rules").domain)
+    for wave in (1, 8):
+        planner = UCTPlanner(toolbox, UCTOptions(rollouts=100, wave=wave), engine="fast")
+        r = per_decision(toolbox, planner, "fast", 20 if quick else 40)
+        report(
+            {
+                "domain": "toolbox",
+                "planner": "uct",
+                "rollouts": 100,
+                "engine": f"fast w={wave}",
+                **r,
+            }
+        )
+
+    episodes = 20 if quick else 100
+    planner = MCPlanner(toolbox, MCOptions(rollouts=100), engine="fast")
+    t0 = time.perf_counter()
+    summary = run_episodes(toolbox, planner, episodes, seed=0, engine="fast")
+    wall = time.perf_counter() - t0
+    print(
+        f"toolbox          mc   N=100   {episodes} episodes: {wall:.2f} s wall "
+        f"({summary.decisions} decisions, success {summary.success_rate:.0%}, "
+        f"mean steps {summary.mean_steps})"
+    )
+    toolbox_ms = next(
+        r["ms_per_decision"]
+        for r in rows
+        if r["domain"] == "toolbox" and r["planner"] == "mc" and r["rollouts"] == 100
+        and r["engine"] == "fast"
+    )  # fmt: skip
+    scaled = wall * (100 / episodes)
+    print(
+        f"\ntargets: mc N=100 on toolbox {toolbox_ms:.2f} ms/decision (target <= {TARGET_MS_N100}) "
+        f"{'met' if toolbox_ms <= TARGET_MS_N100 else 'MISSED'}; "
+        f"100 episodes {scaled:.1f} s (target < {TARGET_EPISODES_S}) "
+        f"{'met' if scaled < TARGET_EPISODES_S else 'MISSED'}"
+    )
+    if args.json:
+        doc = {
+            "rows": rows,
+            "episodes": {"n": episodes, "wall_seconds": wall, "decisions": summary.decisions},
+            "targets": {"ms_per_decision_n100": toolbox_ms, "episodes_100_seconds": scaled},
+        }
+        fd, tmp = tempfile.mkstemp(dir=args.json.parent or Path("."), suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(doc, f, indent=2)
+        os.replace(tmp, args.json)
+
+
+if __name__ == "__main__":
+    main()
