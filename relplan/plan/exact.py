@@ -62,7 +62,7 @@ class StateSpaceTooLarge(SolverError):
         super().__init__(
             f"the reachable state space has more than {limit:,} states "
             f"({expanded:,} of them expanded when the limit was hit)",
-            "raise --max-states (memory grows by roughly 1 kB per state), or solve a smaller "
+            "raise --max-states (memory grows by roughly 2 kB per state), or solve a smaller "
             "problem",
         )
         self.limit = limit
@@ -71,6 +71,8 @@ class StateSpaceTooLarge(SolverError):
 
 def state_key(mask: int, timers: Timers) -> tuple[int, Timers]:
     """The lookup key of a state: its fact bitset and its timers rounded to TIMER_DIGITS."""
+    if not timers:
+        return mask, ()
     return mask, tuple((f, round(t, TIMER_DIGITS)) for f, t in timers)
 
 
@@ -338,6 +340,10 @@ class Solution:
     convergence: dict[str, Convergence] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    # The return-optimal policy's own figures (infinite horizon; None where it may not end):
+    # with other rewards than a step cost it need not be the max-probability policy.
+    policy_success_probability: float | None = None
+    policy_expected_decisions: float | None = None
 
     # -- lookups -----------------------------------------------------------------------
 
@@ -518,6 +524,10 @@ class Solution:
             "discount": self.task.options.discount,
             "horizon": self.horizon if self.include_horizon else None,
             "first_decision": None if first is None else self.task.decisions[first].name,
+            "policy": {
+                "success_probability": self.policy_success_probability,
+                "expected_decisions": self.policy_expected_decisions,
+            },
             "convergence": {k: v.to_json() for k, v in self.convergence.items()},
             "notes": list(self.notes),
             "seconds": self.seconds,
@@ -802,12 +812,49 @@ def _solve_infinite(
         prob=prob,
         decisions_to_goal=np.where(prob > 0, cost, np.nan),
         tiebreak=q_end,
+        **_policy_figures(space, _greedy_pairs(space, q, q_end)),
         convergence={
             "success_probability": conv_p,
             "expected_decisions": conv_e,
             "expected_return": conv_v,
         },
     )
+
+
+def _policy_figures(space: StateSpace, pairs: np.ndarray) -> dict[str, float | None]:
+    """Success probability and expected decisions (to the end of the episode) of the
+    deterministic policy ``pairs``, from the start distribution, by two linear solves over
+    the states it reaches; None when it may never end an episode."""
+    seen = np.zeros(space.n_states, dtype=bool)
+    stack = [s for _, s in space.initial]
+    while stack:
+        s = stack.pop()
+        if seen[s]:
+            continue
+        seen[s] = True
+        k = pairs[s]
+        if k >= 0:
+            stack.extend(int(t) for t in space.tr_next[space.tr_ptr[k] : space.tr_ptr[k + 1]])
+    unknown = seen & ~space.terminal
+    none: dict[str, float | None] = {
+        "policy_success_probability": None,
+        "policy_expected_decisions": None,
+    }
+    reaches = np.where(space.success[space.tr_next], 1.0, 0.0)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        try:
+            steps = _evaluate_policy(space, pairs, unknown, 1.0, None, np.ones(len(space.tr_next)))
+            prob = _evaluate_policy(space, pairs, unknown, 1.0, None, reaches)
+        except (RuntimeError, ValueError):
+            return none
+    if not (np.all(np.isfinite(steps[unknown])) and np.all(np.isfinite(prob[unknown]))):
+        return none
+    prob = np.where(space.success, 1.0, prob)
+    return {
+        "policy_success_probability": min(_initial_mean(space, prob), 1.0),
+        "policy_expected_decisions": _initial_mean(space, steps),
+    }
 
 
 def _solve_horizon(space: StateSpace, task: GroundTask, sol: dict) -> None:

@@ -52,13 +52,17 @@ def to_mask(facts: Iterable[int]) -> int:
     return m
 
 
-def from_mask(mask: int) -> frozenset[int]:
+def _bits(mask: int) -> list[int]:
     out = []
     while mask:
         low = mask & -mask
         out.append(low.bit_length() - 1)
         mask ^= low
-    return frozenset(out)
+    return out
+
+
+def from_mask(mask: int) -> frozenset[int]:
+    return frozenset(_bits(mask))
 
 
 @dataclass(frozen=True)
@@ -139,17 +143,50 @@ class OutcomeModel:
             (t.value, tuple(_compile_conj(c) for c in t.conjunctions)) for t in task.reward_terms
         )
         self.terminates = dict(task.terminates)
+        self._index_world_rules()
+        # (index, pos, neg) per decision, WAIT with empty masks (always applicable)
+        self._decision_masks = tuple(
+            (i, 0, 0) if w else (i, r.pos, r.neg)
+            for i, (r, w) in enumerate(zip(self.decisions, self.wait, strict=True))
+        )
         self._chain_cache: dict[tuple[int, Timers], list[tuple[float, int, Timers]]] = {}
+
+    def _index_world_rules(self) -> None:
+        """Index world rules by one positive precondition each (the one fewest rules share),
+        so that a chaining round looks only at rules whose key fact holds. In the toolbox the
+        keys are the (Terminate ...) facts, absent after most decisions."""
+        freq: dict[int, int] = {}
+        for r in self.world:
+            for f in _bits(r.pos):
+                freq[f] = freq.get(f, 0) + 1
+        self._unkeyed: list[int] = []
+        self._keyed: dict[int, list[int]] = {}
+        for i, r in enumerate(self.world):
+            if r.pos:
+                key = min(_bits(r.pos), key=lambda f: (freq[f], f))
+                self._keyed.setdefault(key, []).append(i)
+            else:
+                self._unkeyed.append(i)
+        self._keymask = to_mask(self._keyed)
+
+    def firing(self, m: int) -> list[int]:
+        """The world rules whose preconditions hold in facts ``m``, in index order."""
+        hits = m & self._keymask
+        if not hits and not self._unkeyed:
+            return []
+        cands = list(self._unkeyed)
+        for f in _bits(hits):
+            cands.extend(self._keyed[f])
+        world = self.world
+        out = [i for i in cands if (m & world[i].pos) == world[i].pos and not (m & world[i].neg)]
+        out.sort()
+        return out
 
     # -- state predicates --------------------------------------------------------------
 
     def applicable(self, m: int) -> list[int]:
         """Applicable decisions in a state with facts ``m``, in index order (WAIT included)."""
-        return [
-            i
-            for i, r in enumerate(self.decisions)
-            if self.wait[i] or ((m & r.pos) == r.pos and not (m & r.neg))
-        ]
+        return [i for i, pos, neg in self._decision_masks if (m & pos) == pos and not (m & neg)]
 
     def is_goal(self, m: int) -> bool:
         return self.task.goal_reachable and self.goal.holds(m)
@@ -174,6 +211,8 @@ class OutcomeModel:
 
     def chain(self, m: int, timers: Timers) -> list[tuple[float, int, Timers]]:
         """The distribution of :func:`reference.chain` from facts ``m`` and ``timers``."""
+        if not self.firing(m):
+            return [(1.0, m, timers)]  # the common case: nothing fires, nothing to remember
         key = (m, timers)
         hit = self._chain_cache.get(key)
         if hit is None:
@@ -189,9 +228,7 @@ class OutcomeModel:
         while frontier:
             nxt: dict[tuple[int, Timers], float] = {}
             for (m, timers), p in frontier.items():
-                firing = [
-                    i for i, r in enumerate(self.world) if (m & r.pos) == r.pos and not (m & r.neg)
-                ]
+                firing = self.firing(m)
                 if not firing:
                     done[(m, timers)] = done.get((m, timers), 0.0) + p
                     continue

@@ -54,6 +54,8 @@ def test_toolbox_optimum_is_thirteen_decisions(toolbox: Solution) -> None:
     assert toolbox.expected_return == pytest.approx(100.0 - toolbox.expected_decisions, abs=1e-6)
     assert toolbox.reachable_states > 1000
     assert all(c.converged for c in toolbox.convergence.values())
+    assert toolbox.policy_success_probability == pytest.approx(1.0)
+    assert toolbox.policy_expected_decisions == pytest.approx(toolbox.expected_decisions)
     assert toolbox.value(_start(toolbox.task)) == pytest.approx(toolbox.expected_return)
 
 
@@ -195,6 +197,9 @@ def test_return_and_probability_criteria_differ() -> None:
     # gamble: .5 * 9 + .5 * (-1) = 4 beats walking's 10 - 10 = 0
     assert sol.expected_return == pytest.approx(4.0)
     assert sol.task.decisions[sol.first_decision()].name == "gamble"
+    # ... and the return-optimal policy's own figures are the gamble's
+    assert sol.policy_success_probability == pytest.approx(0.5)
+    assert sol.policy_expected_decisions == pytest.approx(1.0)
 
 
 # Success below 1: `now` (0.6 in one decision), `later` (0.6 after two), `worse` (0.5).
