@@ -349,3 +349,21 @@ def test_unreachable_goal() -> None:
     assert sol.success_probability == 0.0
     assert sol.expected_decisions is None
     assert sol.to_json()["expected_return"] is None  # -inf: no proper policy at all
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in DOMAINS.glob("*.rules")))
+def test_every_domain_solves_consistently(name: str) -> None:
+    try:
+        sol = solve(_domain(name), max_states=60_000)
+    except StateSpaceTooLarge:
+        pytest.skip(f"{name}: more than 60,000 states")
+    assert 0.0 <= sol.success_probability <= 1.0
+    if sol.expected_decisions is not None:
+        assert sol.min_decisions is not None
+        assert sol.min_decisions <= sol.expected_decisions + 1e-9
+    if sol.policy_success_probability is not None:
+        assert sol.policy_success_probability <= sol.success_probability + 1e-9
+    # the policy looks up every state the reference interpreter visits (KeyError if unknown)
+    trajectory = sol.sample_trajectory(np.random.default_rng(1))
+    assert trajectory.steps
+    assert math.isfinite(trajectory.discounted_return)

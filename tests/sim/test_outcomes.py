@@ -155,12 +155,8 @@ def test_coins_joint_round_is_a_product() -> None:
     _check_against_sampling(task, state, 0, np.random.default_rng(5), 3000)
 
 
-@pytest.mark.parametrize(
-    "name", ["toolbox.rules", "toolbox-horizon.rules", "gripper.rules", "blocks.rules"]
-)
+@pytest.mark.parametrize("name", sorted(p.name for p in DOMAINS.glob("*.rules")))
 def test_domain_random_states_match_sampling(name: str) -> None:
-    if not (DOMAINS / name).exists():
-        pytest.skip(f"{name} not in domains/")
     task = _domain_task(name)
     rng = np.random.default_rng(7)
     for state in _random_states(task, rng, 6):
