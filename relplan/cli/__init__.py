@@ -10,7 +10,17 @@ import sys
 
 from relplan.cli.app import app
 
-COMMANDS = ["validate", "fmt", "run", "collect", "fit", "experiment", "import_rai", "solve"]
+COMMANDS = [
+    "validate",
+    "fmt",
+    "run",
+    "collect",
+    "fit",
+    "experiment",
+    "import_rai",
+    "solve",
+    "export_pddl",
+]
 
 for _name in COMMANDS:
     importlib.import_module(f"relplan.cli.{_name}")
