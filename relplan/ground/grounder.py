@@ -18,12 +18,8 @@ import hashlib
 import json
 import math
 from collections import defaultdict
-from collections.abc import Iterator
 from dataclasses import dataclass
 
-from relplan.lang import ast as A
-from relplan.lang.check import TypeTable, option_value
-from relplan.lang.diagnostics import Diagnostic, error
 from relplan.ground.task import (
     WAIT_NAME,
     Conjunction,
@@ -34,6 +30,9 @@ from relplan.ground.task import (
     RewardTerm,
     fact_text,
 )
+from relplan.lang import ast as A
+from relplan.lang.check import TypeTable, option_value
+from relplan.lang.diagnostics import Diagnostic, error
 
 DEFAULT_MAX_GROUNDINGS = 10**7
 
@@ -116,7 +115,7 @@ class Grounder:
 
     # -- helpers ----------------------------------------------------------------------
     def _key(self, lit: A.Literal, sub: dict[str, str]) -> Key:
-        return (lit.terminate, lit.predicate, tuple(sub.get(a, a) for a in lit.args))
+        return (lit.terminate, lit.predicate, tuple(map(sub.get, lit.args, lit.args)))
 
     def is_static(self, lit: A.Literal) -> bool:
         return not lit.terminate and lit.predicate not in self.dynamic
@@ -130,7 +129,7 @@ class Grounder:
                 if lit.negated:
                     continue
                 arg_types = self._arg_types(lit)
-                for a, t in zip(lit.args, arg_types):
+                for a, t in zip(lit.args, arg_types, strict=False):
                     if a == v.name:
                         allowed &= set(self.objects_of.get(t, []))
             domains[v.name] = [o for o in self.object_names if o in allowed]
@@ -164,9 +163,22 @@ class Grounder:
                 )
             )
 
-    def substitutions(self, r: _Rule, facts: dict[str, set[tuple[str, ...]]]) -> Iterator[dict[str, str]]:
+    def substitutions(
+        self,
+        r: _Rule,
+        facts: dict[str, set[tuple[str, ...]]],
+        delta: dict[str, set[tuple[str, ...]]] | None = None,
+        old: dict[str, set[tuple[str, ...]]] | None = None,
+    ) -> list[dict[str, str]]:
         """Every pairwise-distinct substitution whose positive preconditions are in ``facts``
-        (static ones in the start state), in a fixed order."""
+        (static ones in the start state), sorted by the objects' order.
+
+        With ``delta`` (the facts new since ``old``), only the substitutions that use at
+        least one new fact, each once (semi-naive evaluation): dynamic literal ``j`` is
+        matched against ``delta``, the ones before it against ``old``, the ones after it
+        against ``facts``. Each literal is matched through a hash index on the arguments
+        that earlier literals have already bound (a join, never a cross product).
+        """
         var_set = set(r.variables)
         domain_sets = {v: set(d) for v, d in r.domains.items()}
         # Static literals first (cheap and selective), then by how many arguments are constants.
@@ -174,56 +186,107 @@ class Grounder:
             r.positive,
             key=lambda lit: (not self.is_static(lit), -sum(a not in var_set for a in lit.args)),
         )
+        # For each literal: which argument positions are already bound (constants or
+        # variables bound by earlier literals) and which bind a variable first.
+        plans: list[tuple[tuple[int, ...], tuple[tuple[int, str], ...], tuple[int, ...]]] = []
+        bound: set[str] = set()
+        for lit in ordered:
+            fixed: list[int] = []
+            binds: list[tuple[int, str]] = []
+            repeats: list[int] = []  # positions repeating a variable bound in this literal
+            seen: dict[str, int] = {}
+            for i, a in enumerate(lit.args):
+                if a not in var_set or a in bound:
+                    fixed.append(i)
+                elif a in seen:
+                    repeats.append(i)
+                else:
+                    seen[a] = i
+                    binds.append((i, a))
+            plans.append((tuple(fixed), tuple(binds), tuple(repeats)))
+            bound |= set(seen)
 
-        def table(lit: A.Literal) -> set[tuple[str, ...]]:
+        static_rows: dict[str, set[tuple[str, ...]]] = {}
+
+        def rows_of(
+            lit: A.Literal, tables: dict[str, set[tuple[str, ...]]]
+        ) -> set[tuple[str, ...]]:
             if self.is_static(lit):
-                return {k[2] for k in self.static_true if k[1] == lit.predicate and not k[0]}
-            return facts.get(("T:" if lit.terminate else "") + lit.predicate, set())
+                got = static_rows.get(lit.predicate)
+                if got is None:
+                    got = {k[2] for k in self.static_true if k[1] == lit.predicate and not k[0]}
+                    static_rows[lit.predicate] = got
+                return got
+            return tables.get(("T:" if lit.terminate else "") + lit.predicate, set())
 
-        tables = [table(lit) for lit in ordered]
+        def run(tables_per_lit: list[set[tuple[str, ...]]]) -> list[dict[str, str]]:
+            indexes = []
+            for (fixed, binds, repeats), lit, rows in zip(
+                plans, ordered, tables_per_lit, strict=False
+            ):
+                index: dict[tuple[str, ...], list[tuple[str, ...]]] = defaultdict(list)
+                for args in rows:
+                    if len(args) != len(lit.args):
+                        continue
+                    # Repeated variables within the literal must match their first binding.
+                    if repeats and any(
+                        args[i] != args[lit.args.index(lit.args[i])] for i in repeats
+                    ):
+                        continue
+                    # Objects outside the variable's domain can never be used.
+                    if any(args[i] not in domain_sets[v] for i, v in binds):
+                        continue
+                    index[tuple(args[i] for i in fixed)].append(args)
+                indexes.append(index)
+            out: list[dict[str, str]] = []
 
-        def extend(i: int, sub: dict[str, str]) -> Iterator[dict[str, str]]:
-            if i == len(ordered):
-                yield from fill(sub)
-                return
-            lit = ordered[i]
-            used = set(sub.values())
-            for args in tables[i]:
-                new = dict(sub)
-                ok = True
-                for a, o in zip(lit.args, args):
-                    if a in var_set:
-                        bound = new.get(a)
-                        if bound is None:
-                            if o in used or o not in domain_sets[a]:
-                                ok = False
-                                break
-                            new[a] = o
-                            used = used | {o}
-                        elif bound != o:
-                            ok = False
-                            break
-                    elif a != o:
-                        ok = False
-                        break
-                if ok:
-                    yield from extend(i + 1, new)
-                used = set(sub.values())
+            def extend(i: int, sub: dict[str, str], used: set[str]) -> None:
+                if i == len(ordered):
+                    fill(sub, used)
+                    return
+                lit = ordered[i]
+                fixed, binds, _ = plans[i]
+                key = tuple(sub.get(lit.args[p], lit.args[p]) for p in fixed)
+                for args in indexes[i].get(key, ()):
+                    new_objs = [args[p] for p, _ in binds]
+                    if len(set(new_objs)) != len(new_objs) or not used.isdisjoint(new_objs):
+                        continue
+                    new = dict(sub)
+                    for (_, v), o in zip(binds, new_objs, strict=False):
+                        new[v] = o
+                    extend(i + 1, new, used.union(new_objs))
 
-        def fill(sub: dict[str, str]) -> Iterator[dict[str, str]]:
-            free = [v for v in r.variables if v not in sub]
-            if not free:
-                yield sub
-                return
-            v, used = free[0], set(sub.values())
-            for o in r.domains[v]:
-                if o not in used:
-                    yield from fill({**sub, v: o})
+            def fill(sub: dict[str, str], used: set[str]) -> None:
+                free = [v for v in r.variables if v not in sub]
+                if not free:
+                    out.append(sub)
+                    return
+                v = free[0]
+                for o in r.domains[v]:
+                    if o not in used:
+                        fill({**sub, v: o}, used | {o})
 
-        results = list(extend(0, {}))
+            extend(0, {}, set())
+            return out
+
+        if delta is None:
+            results = run([rows_of(lit, facts) for lit in ordered])
+        else:
+            assert old is not None
+            results = []
+            dynamic_at = [i for i, lit in enumerate(ordered) if not self.is_static(lit)]
+            for j in dynamic_at:
+                per_lit = []
+                for i, lit in enumerate(ordered):
+                    if self.is_static(lit):
+                        per_lit.append(rows_of(lit, facts))
+                    else:
+                        per_lit.append(rows_of(lit, delta if i == j else old if i < j else facts))
+                if per_lit[j]:
+                    results.extend(run(per_lit))
         order = self.object_order
         results.sort(key=lambda s: tuple(order[s[v]] for v in r.variables))
-        return iter(results)
+        return results
 
     def static_ok(self, r: _Rule, sub: dict[str, str]) -> bool:
         for lit in r.negative:
@@ -236,10 +299,22 @@ class Grounder:
         d = self.domain
         rules: list[tuple[str, _Rule]] = []
         for r in d.decision_rules:
-            rules.append(("decision", self.prepare(r.name or "?", r, r.preconditions, r.outcomes, r.outcome_probabilities())))
+            rules.append(
+                (
+                    "decision",
+                    self.prepare(
+                        r.name or "?", r, r.preconditions, r.outcomes, r.outcome_probabilities()
+                    ),
+                )
+            )
         for r in d.world_rules:
             name = r.name or f"rule@{r.span.line}"
-            rules.append(("world", self.prepare(name, r, r.preconditions, r.outcomes, r.outcome_probabilities())))
+            rules.append(
+                (
+                    "world",
+                    self.prepare(name, r, r.preconditions, r.outcomes, r.outcome_probabilities()),
+                )
+            )
         for _, r in rules:
             self.check_size(r)
 
@@ -254,13 +329,25 @@ class Grounder:
             if lit.duration is not None:
                 start_timers.append((k, lit.duration))
                 reach.add((True, lit.predicate, k[2]))
+        # Semi-naive: each pass joins only with the facts the previous pass added, and
+        # every substitution found is kept for the instantiation below.
+        found: list[list[dict[str, str]]] = [[] for _ in rules]
+        old_tables: dict[str, set[tuple[str, ...]]] = {}
+        delta_tables = _tables(reach)
+        first = True
         while True:
-            tables = _tables(reach)
+            full = _tables(reach)
             new: set[Key] = set()
-            for _, r in rules:
-                for sub in self.substitutions(r, tables):
-                    if not self.static_ok(r, sub):
-                        continue
+            for i, (_, r) in enumerate(rules):
+                if first:
+                    subs = self.substitutions(r, full)
+                elif any(not self.is_static(lit) for lit in r.positive):
+                    subs = self.substitutions(r, full, delta_tables, old_tables)
+                else:
+                    continue  # only static (or no) preconditions: all found in pass one
+                subs = [sub for sub in subs if self.static_ok(r, sub)]
+                found[i].extend(subs)
+                for sub in subs:
                     for out in r.outcomes:
                         for lit in out.literals:
                             if lit.negated:
@@ -272,9 +359,15 @@ class Grounder:
                                 tk = (True, lit.predicate, k[2])
                                 if tk not in reach:
                                     new.add(tk)
+            first = False
             if not new:
                 break
+            old_tables = full
+            delta_tables = _tables(new)
             reach |= new
+        order = self.object_order
+        for (_, r), subs in zip(rules, found, strict=False):
+            subs.sort(key=lambda s, r=r: tuple(order[s[v]] for v in r.variables))
 
         keys = sorted(reach, key=self._fact_sort_key)
         index = {k: i for i, k in enumerate(keys)}
@@ -287,33 +380,38 @@ class Grounder:
                 GroundRule(0, WAIT_NAME, (), (), (), (Effect(),), (1.0,), is_wait=True)
             )
         world: list[GroundRule] = []
-        for kind, r in rules:
+        for (kind, r), subs in zip(rules, found, strict=False):
             target = decisions if kind == "decision" else world
-            for sub in self.substitutions(r, tables):
-                if not self.static_ok(r, sub):
-                    continue
-                pre_pos = tuple(index[self._key(lit, sub)] for lit in r.positive if not self.is_static(lit))
-                pre_neg = tuple(
-                    sorted(
-                        {
-                            index[k]
-                            for lit in r.negative
-                            if not self.is_static(lit)
-                            for k in [self._key(lit, sub)]
-                            if k in index
-                        }
-                    )
-                )
-                outcomes = tuple(self.effect(out, sub, index, tables) for out in r.outcomes)
-                args = tuple(sub[v] for v in r.variables)
+            # Literal templates (terminate, predicate, args), compiled once per rule.
+            pos_t = [_template(lit) for lit in r.positive if not self.is_static(lit)]
+            neg_t = [_template(lit) for lit in r.negative if not self.is_static(lit)]
+            out_t = [self._outcome_template(out) for out in r.outcomes]
+            for sub in subs:
+                get = sub.get
+                pre_pos = tuple([index[(t, p, tuple(map(get, a, a)))] for t, p, a in pos_t])
+                neg_ids = {index.get((t, p, tuple(map(get, a, a))), -1) for t, p, a in neg_t}
+                neg_ids.discard(-1)
+                outcomes = tuple([self._effect(o, sub, index, tables) for o in out_t])
+                args = tuple([sub[v] for v in r.variables])
                 target.append(
-                    GroundRule(len(target), r.name, args, pre_pos, pre_neg, outcomes, r.probabilities)
+                    GroundRule(
+                        len(target),
+                        r.name,
+                        args,
+                        pre_pos,
+                        tuple(sorted(neg_ids)),
+                        outcomes,
+                        r.probabilities,
+                    )
                 )
 
         terminates = {
             index[k]: index[(True, k[1], k[2])]
             for k in keys
-            if not k[0] and k[1] in self.preds and self.preds[k[1]].activity and (True, k[1], k[2]) in index
+            if not k[0]
+            and k[1] in self.preds
+            and self.preds[k[1]].activity
+            and (True, k[1], k[2]) in index
         }
         goal, goal_reachable = self.goal(index)
         deadends = self.conditions(d.deadends, index, tables, "deadend")
@@ -321,7 +419,9 @@ class Grounder:
             RewardTerm(t.value, self.conditions((t.condition,), index, tables, "reward"))
             for t in d.reward_terms
         )
-        init = tuple(sorted(index[self._key(lit, {})] for lit in d.start if not self.is_static(lit)))
+        init = tuple(
+            sorted(index[self._key(lit, {})] for lit in d.start if not self.is_static(lit))
+        )
         init_timers = tuple(sorted((index[k], float(dur)) for k, dur in start_timers))
         return GroundTask(
             name=d.name,
@@ -349,33 +449,50 @@ class Grounder:
             tuple(self.object_order.get(a, -1) for a in k[2]),
         )
 
-    def effect(self, out: A.Outcome, sub, index, tables) -> Effect:
-        adds: list[int] = []
-        deletes: set[int] = set()
-        starts: list[tuple[int, float]] = []
+    def _outcome_template(
+        self, out: A.Outcome
+    ) -> list[tuple[int, bool, str, tuple[str, ...], float]]:
+        """An outcome's literals as (kind, terminate, predicate, args, duration); kind:
+        0 delete, 1 delete with a wildcard, 2 start, 3 add."""
+        rows = []
         for lit in out.literals:
             if lit.negated:
-                if A.WILDCARD in lit.args:
-                    pattern = tuple(sub.get(a, a) for a in lit.args)
-                    name = ("T:" if lit.terminate else "") + lit.predicate
-                    for args in tables.get(name, ()):
-                        if all(p == A.WILDCARD or p == a for p, a in zip(pattern, args)):
-                            deletes.add(index[(lit.terminate, lit.predicate, args)])
-                else:
-                    k = self._key(lit, sub)
-                    if k in index:
-                        deletes.add(index[k])
+                kind = 1 if A.WILDCARD in lit.args else 0
             elif lit.duration is not None:
-                starts.append((index[self._key(lit, sub)], float(lit.duration)))
+                kind = 2
             else:
-                i = index[self._key(lit, sub)]
-                if i not in adds:
-                    adds.append(i)
-        started = {f for f, _ in starts}
+                kind = 3
+            rows.append(
+                (kind, lit.terminate, lit.predicate, tuple(lit.args), float(lit.duration or 0.0))
+            )
+        return rows
+
+    def _effect(self, template, sub: dict[str, str], index, tables) -> Effect:
+        """:meth:`effect` over a compiled outcome template (same result, less work)."""
+        get = sub.get
+        adds: set[int] = set()
+        deletes: set[int] = set()
+        starts: dict[int, float] = {}
+        for kind, term, pred, a, dur in template:
+            if kind == 1:
+                pattern = tuple(map(get, a, a))
+                for args in tables.get(("T:" if term else "") + pred, ()):
+                    if all(q == A.WILDCARD or q == x for q, x in zip(pattern, args, strict=False)):
+                        deletes.add(index[(term, pred, args)])
+                continue
+            k = (term, pred, tuple(map(get, a, a)))
+            if kind == 0:
+                i = index.get(k)
+                if i is not None:
+                    deletes.add(i)
+            elif kind == 2:
+                starts[index[k]] = dur
+            else:
+                adds.add(index[k])
         return Effect(
-            adds=tuple(sorted(set(adds) - started)),
+            adds=tuple(sorted(adds - starts.keys())),
             deletes=tuple(sorted(deletes)),
-            starts=tuple(sorted(dict(starts).items())),
+            starts=tuple(sorted(starts.items())),
         )
 
     def goal(self, index) -> tuple[Conjunction, bool]:
@@ -405,14 +522,32 @@ class Grounder:
             for sub in self.substitutions(r, tables):
                 if not self.static_ok(r, sub):
                     continue
-                pos = tuple(sorted({index[self._key(lit, sub)] for lit in r.positive if not self.is_static(lit)}))
+                pos = tuple(
+                    sorted(
+                        {
+                            index[self._key(lit, sub)]
+                            for lit in r.positive
+                            if not self.is_static(lit)
+                        }
+                    )
+                )
                 neg = tuple(
                     sorted(
-                        {index[k] for lit in r.negative if not self.is_static(lit) for k in [self._key(lit, sub)] if k in index}
+                        {
+                            index[k]
+                            for lit in r.negative
+                            if not self.is_static(lit)
+                            for k in [self._key(lit, sub)]
+                            if k in index
+                        }
                     )
                 )
                 out.add(Conjunction(pos, neg))
         return tuple(sorted(out, key=lambda c: (c.pos, c.neg)))
+
+
+def _template(lit: A.Literal) -> tuple[bool, str, tuple[str, ...]]:
+    return (lit.terminate, lit.predicate, tuple(lit.args))
 
 
 def _tables(keys: set[Key]) -> dict[str, set[tuple[str, ...]]]:

@@ -1,0 +1,1 @@
+"""Generators of .rules task families (text in, nothing run)."""
