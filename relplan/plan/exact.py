@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 from relplan.ground.task import GroundTask
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
-from relplan.sim.outcomes import OutcomeModel, Timers, to_mask
+from relplan.sim.outcomes import OutcomeModel, Timers, from_mask, to_mask
 
 DEFAULT_MAX_STATES = 500_000
 DEFAULT_TOLERANCE = 1e-10
@@ -62,8 +62,7 @@ class StateSpaceTooLarge(SolverError):
         super().__init__(
             f"the reachable state space has more than {limit:,} states "
             f"({expanded:,} of them expanded when the limit was hit)",
-            "raise --max-states (memory grows by roughly 2 kB per state), or solve a smaller "
-            "problem",
+            "raise --max-states (memory grows by a few kB per state), or solve a smaller problem",
         )
         self.limit = limit
         self.expanded = expanded
@@ -470,11 +469,8 @@ class Solution:
         return self.best_decision(start)
 
     def start_state(self) -> R.State:
-        p, s = max(self.space.initial, key=lambda x: x[0])
-        sp_ = self.space
-        from relplan.sim.outcomes import from_mask
-
-        return R.State(from_mask(sp_.masks[s]), sp_.timers[s])
+        _, s = max(self.space.initial, key=lambda x: x[0])
+        return R.State(from_mask(self.space.masks[s]), self.space.timers[s])
 
     def sample_trajectory(self, rng: np.random.Generator) -> Trajectory:
         """One episode of the optimal policy, simulated by the reference interpreter (so it
@@ -890,9 +886,6 @@ def _solve_horizon(space: StateSpace, task: GroundTask, sol: dict) -> None:
         decisions_to_goal=np.where(prob > 0, cost, np.nan),
         tiebreak=exp_dist,
         convergence={},
-    )
-    sol["notes"].append(
-        f"finite horizon of {horizon} decisions (values depend on the decisions left)"
     )
 
 
