@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -120,7 +121,7 @@ def experiment(
     try:
         cfg = load_config(config)
     except ConfigError as exc:
-        raise fail(exc.message, exc.hint) from None
+        raise fail(escape(exc.message), exc.hint) from None
     out_dir = output if output is not None else Path("results") / cfg.name
     if out_dir.exists() and not out_dir.is_dir():
         raise fail(f"{out_dir} exists and is not a folder", "give another --output")
@@ -152,7 +153,7 @@ def experiment(
             )
     except (ConfigError, ExecutorError, ExperimentError, ExperimentTaskError) as exc:
         raise fail(
-            exc.message,
+            escape(exc.message),
             (exc.hint + "; " if exc.hint else "") + "finished tasks are kept: rerun to resume",
         ) from None
     except KeyboardInterrupt:

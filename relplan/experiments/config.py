@@ -67,6 +67,9 @@ class DatasetPart(_Strict):
     explore: float = Field(default=0.0, ge=0.0, le=1.0)
     # The collecting planner's rollouts: the thesis's C++ rollouts knew nothing of dead ends.
     rollout_dead_ends: bool = False
+    # None: rollouts end at the real episode's horizon; H: H decisions from their own start
+    # (the thesis's C++ rollouts: 100)
+    rollout_horizon: int | None = Field(default=None, ge=1)
     backup: Literal["max", "mean"] = "max"
     first_action: Literal["random", "round-robin"] = "random"
 
@@ -136,6 +139,7 @@ class PlannerSpec(_Strict):
     backup: Literal["max", "mean"] = "max"
     first_action: Literal["random", "round-robin"] = "random"
     thesis_terminal: bool = False
+    rollout_horizon: int | None = Field(default=None, ge=1)
     label: str = ""
     color: str | None = None
 

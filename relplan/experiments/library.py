@@ -224,6 +224,7 @@ def collect_episode(
     rollouts: int,
     explore: float,
     rollout_dead_ends: bool,
+    rollout_horizon: int | None,
     backup: str,
     first_action: str,
     episode: int,
@@ -240,6 +241,7 @@ def collect_episode(
         backup=backup,  # type: ignore[arg-type]
         first_action=first_action,  # type: ignore[arg-type]
         rollout_dead_ends=rollout_dead_ends,
+        rollout_horizon=rollout_horizon,
     )
     planner = MCPlanner(task, options, None, simulator=_simulator(task, rollout_dead_ends))
     res = run_episode(

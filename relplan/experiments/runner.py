@@ -27,7 +27,6 @@ Output folder layout::
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
@@ -215,6 +214,7 @@ class Runner:
             rollouts=part.rollouts,
             explore=part.explore,
             rollout_dead_ends=part.rollout_dead_ends,
+            rollout_horizon=part.rollout_horizon,
             backup=part.backup,
             first_action=part.first_action,
             seed=derive_seed(self.config.seed, key),
@@ -309,24 +309,26 @@ class Runner:
                 if f"data:{name}/part{p}/episode{i}" not in store
             ]
         assert part.states is not None
-        # count the states of the contiguous prefix of finished episodes
-        have, i, sizes = 0, 0, []
-        while have < part.states:
+        # Walk the episodes in order: finished ones count their states, missing ones the
+        # mean so far (or a first guess), until the part would have enough.
+        sizes = [
+            r["states"]
+            for r in store.rows.values()
+            if r.get("dataset") == name and r.get("part") == p
+        ]
+        per = max(1.0, sum(sizes) / len(sizes)) if sizes else float(_FIRST_GUESS_STATES)
+        have, expected, i = 0, 0.0, 0
+        tasks = []
+        while have < part.states and have + expected < part.states:
             row = store.rows.get(f"data:{name}/part{p}/episode{i}")
             if row is None:
-                break
-            have += row["states"]
-            sizes.append(row["states"])
+                tasks.append(self._episode_task(name, p, part, i))
+                expected += per
+            elif not tasks:
+                have += row["states"]
+            else:
+                expected += row["states"]
             i += 1
-        if have >= part.states:
-            return []
-        per = (sum(sizes) / len(sizes)) if sizes else _FIRST_GUESS_STATES
-        n = max(1, math.ceil((part.states - have) / max(per, 1.0)))
-        tasks, j = [], i
-        while len(tasks) < n:
-            if f"data:{name}/part{p}/episode{j}" not in store:
-                tasks.append(self._episode_task(name, p, part, j))
-            j += 1
         return tasks
 
     def _write_dataset(self, name: str, records: list[dict[str, Any]]) -> None:

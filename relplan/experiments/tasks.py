@@ -57,6 +57,7 @@ class EpisodeTask:
     rollouts: int
     explore: float
     rollout_dead_ends: bool
+    rollout_horizon: int | None
     backup: str
     first_action: str
     seed: int
@@ -100,6 +101,7 @@ def run_episode_task(t: EpisodeTask) -> dict[str, Any]:
         rollouts=t.rollouts,
         explore=t.explore,
         rollout_dead_ends=t.rollout_dead_ends,
+        rollout_horizon=t.rollout_horizon,
         backup=t.backup,
         first_action=t.first_action,
         episode=t.episode,

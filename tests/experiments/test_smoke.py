@@ -86,9 +86,13 @@ def test_local_processes_equal_serial(serial: Path, tmp_path: Path) -> None:
 
 
 def test_dask_equals_serial(serial: Path, tmp_path: Path) -> None:
-    pytest.importorskip("dask.distributed")
+    distributed = pytest.importorskip("dask.distributed")
     out = tmp_path / "dask"
-    run_experiment(SMOKE, out, executor="dask", jobs=2)
+    # an in-process cluster with 2 workers, reached by address as a remote one would be
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        run_experiment(SMOKE, out, executor="dask", scheduler=cluster.scheduler_address)
     assert _numbers(out) == _numbers(serial)
     assert _fits(out) == _fits(serial)
 
@@ -118,7 +122,7 @@ def test_resume_skips_finished_runs(serial: Path, tmp_path: Path) -> None:
 def test_config_change_recomputes_only_what_it_changes(serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "changed"
     shutil.copytree(serial, out)
-    text = SMOKE.read_text().replace("runs = 3", "runs = 4")
+    text = SMOKE.read_text().replace("runs = 2", "runs = 3")
     cfg_path = tmp_path / "smoke4.toml"
     cfg_path.write_text(
         text.replace(
