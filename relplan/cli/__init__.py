@@ -12,6 +12,8 @@ from relplan.cli.app import app
 
 COMMANDS = [
     "validate",
+    "ground",
+    "simulate",
     "fmt",
     "run",
     "collect",

@@ -165,7 +165,9 @@ class ReferenceBatch:
     def __init__(self, task: GroundTask):
         self.task = task
 
-    def _chain_rows(self, rows: list[tuple[int, set[int], dict[int, float]]], draws: BatchDraws, n: int) -> None:
+    def _chain_rows(
+        self, rows: list[tuple[int, set[int], dict[int, float]]], draws: BatchDraws, n: int
+    ) -> None:
         task = self.task
         active = [r for r in rows]
         rules = task.world_rules
@@ -176,12 +178,16 @@ class ReferenceBatch:
             if not firing:
                 return
             if rounds > task.options.max_chaining:
-                raise R.ChainingError([r.name for x in firing for r in x[3]], task.options.max_chaining)
+                raise R.ChainingError(
+                    [r.name for x in firing for r in x[3]], task.options.max_chaining
+                )
             u = draws.round(n, len(rules))
             still = []
             for b, f, t, fr in firing:
                 before = (frozenset(f), tuple(sorted(t.items())))
-                R.apply_effects(f, t, [r.outcomes[R.choose_outcome(r.probabilities, u[b, r.index])] for r in fr])
+                R.apply_effects(
+                    f, t, [r.outcomes[R.choose_outcome(r.probabilities, u[b, r.index])] for r in fr]
+                )
                 if (frozenset(f), tuple(sorted(t.items()))) != before:
                     still.append((b, f, t))
             active = still
@@ -202,7 +208,9 @@ class ReferenceBatch:
                 out[b, R.applicable(self.task, bs.state(b))] = True
         return out
 
-    def step(self, bs: BatchState, decisions: np.ndarray, rng: np.random.Generator | BatchDraws) -> np.ndarray:
+    def step(
+        self, bs: BatchState, decisions: np.ndarray, rng: np.random.Generator | BatchDraws
+    ) -> np.ndarray:
         task = self.task
         draws = as_draws(rng)
         n = len(bs)
@@ -221,7 +229,9 @@ class ReferenceBatch:
                 durations[b] = R.wait(task, facts, timers)
             else:
                 durations[b] = 0.0
-                R.apply_effects(facts, timers, [rule.outcomes[R.choose_outcome(rule.probabilities, u_dec[b])]])
+                R.apply_effects(
+                    facts, timers, [rule.outcomes[R.choose_outcome(rule.probabilities, u_dec[b])]]
+                )
             rows.append((b, facts, timers))
         self._chain_rows(rows, draws, n)
         for b, facts, timers in rows:

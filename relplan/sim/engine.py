@@ -27,6 +27,7 @@ docs/semantics.md):
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
@@ -375,6 +376,7 @@ class FastEngine:
         active = rows
         where = None  # positions of ``active`` within ``rows`` (None: all of them)
         rounds = 0
+        recent: deque[np.ndarray] = deque(maxlen=8)  # the rules fired in the last rounds
         while active.size:
             sat = self.round_matrix.holds(facts if active.size == n else facts[active])
             if where is None:
@@ -388,7 +390,10 @@ class FastEngine:
                 break
             pr, pi = np.divmod(firing, active.size)
             if rounds > self.max_chaining:
-                raise ChainingError([self.world_names[i] for i in pr], self.max_chaining)
+                # Name every rule of the cycle: those that fired in the last rounds too.
+                looping = np.unique(np.concatenate([*recent, pr]))
+                raise ChainingError([self.world_names[i] for i in looping], self.max_chaining)
+            recent.append(pr)
             u = draws.round(n, R)
             pb = active[pi]
             e = self.world_eff0[pr]

@@ -1,12 +1,21 @@
 """Random-policy episodes on a batch simulator (what `relplan simulate` runs).
 
 The random policy picks uniformly among the applicable decisions, WAIT included, as the
-thesis's Monte-Carlo planner does in its rollouts.
+thesis's Monte-Carlo planner does in its rollouts. Episodes run in batches of
+``BATCH`` rows; the seed fixes two independent streams (outcome draws, policy choices),
+so the fast engine and the reference interpreter produce the same episodes for the
+same seed.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+
+from relplan.sim.batch import BatchState, Simulator
+
+BATCH = 1024
 
 
 def random_decisions(applicable: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -22,3 +31,127 @@ def random_decisions(applicable: np.ndarray, rng: np.random.Generator) -> np.nda
     ok = counts > 0
     out[ok] = flat[(first + pick)[ok]] - np.flatnonzero(ok) * d
     return out
+
+
+@dataclass
+class TraceStep:
+    """One decision of an episode and what it changed (after forward chaining)."""
+
+    decision: str
+    added: list[str]
+    removed: list[str]
+    reward: float
+    time: float  # the time after the decision
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "decision": self.decision,
+            "added": self.added,
+            "removed": self.removed,
+            "reward": self.reward,
+            "time": self.time,
+        }
+
+
+@dataclass
+class Episode:
+    success: bool
+    dead_end: bool
+    truncated: bool
+    decisions: int
+    time: float
+    ret: float  # the discounted return
+    trace: list[TraceStep] | None = field(default=None)
+
+    @property
+    def outcome(self) -> str:
+        if self.success:
+            return "success"
+        if self.dead_end:
+            return "dead end"
+        return "horizon"
+
+    def to_json(self) -> dict[str, object]:
+        data: dict[str, object] = {
+            "success": self.success,
+            "dead_end": self.dead_end,
+            "decisions": self.decisions,
+            "time": self.time,
+            "return": self.ret,
+        }
+        if self.trace is not None:
+            data["trace"] = [s.to_json() for s in self.trace]
+        return data
+
+
+def run_random_episodes(
+    sim: Simulator, episodes: int, seed: int, trace: bool = False
+) -> list[Episode]:
+    """``episodes`` random-policy episodes from the start state, deterministic in ``seed``.
+    Raises :class:`relplan.sim.reference.ChainingError` if world rules loop."""
+    draws_seed, policy_seed = np.random.SeedSequence(seed).spawn(2)
+    draws = np.random.default_rng(draws_seed)
+    policy = np.random.default_rng(policy_seed)
+    out: list[Episode] = []
+    while len(out) < episodes:
+        out.extend(_batch(sim, min(BATCH, episodes - len(out)), draws, policy, trace))
+    return out
+
+
+def _batch(
+    sim: Simulator,
+    n: int,
+    draws: np.random.Generator,
+    policy: np.random.Generator,
+    trace: bool,
+) -> list[Episode]:
+    task = sim.task
+    gamma = task.options.discount
+    bs: BatchState = sim.reset(n, draws)
+    ret = np.zeros(n)
+    weight = np.ones(n)
+    traces: list[list[TraceStep]] = [[] for _ in range(n)]
+    while not bs.done.all():
+        live = ~bs.done
+        decisions = random_decisions(sim.applicable(bs), policy)
+        before = bs.facts.copy() if trace else None
+        rewards = sim.step(bs, decisions, draws)
+        ret += np.where(live, weight * rewards, 0.0)
+        weight = np.where(live, weight * gamma, weight)
+        if before is not None:
+            for b in np.flatnonzero(live):
+                added = np.flatnonzero(bs.facts[b] & ~before[b])
+                removed = np.flatnonzero(before[b] & ~bs.facts[b])
+                traces[b].append(
+                    TraceStep(
+                        decision=task.decisions[int(decisions[b])].name,
+                        added=task.fact_names(added.tolist()),
+                        removed=task.fact_names(removed.tolist()),
+                        reward=float(rewards[b]),
+                        time=float(bs.time[b]),
+                    )
+                )
+    return [
+        Episode(
+            success=bool(bs.success[b]),
+            dead_end=bool(bs.dead_end[b]),
+            truncated=bool(bs.truncated[b]),
+            decisions=int(bs.steps[b]),
+            time=float(bs.time[b]),
+            ret=float(ret[b]),
+            trace=traces[b] if trace else None,
+        )
+        for b in range(n)
+    ]
+
+
+def summary(episodes: list[Episode]) -> dict[str, object]:
+    """The JSON report of `relplan simulate`: per-episode outcomes and the summary."""
+    n = len(episodes)
+    total = sum(e.decisions for e in episodes)
+    return {
+        "episodes": [e.to_json() for e in episodes],
+        "success_rate": (sum(e.success for e in episodes) / n) if n else 0.0,
+        "mean_decisions": (total / n) if n else 0.0,
+        "total_decisions": total,
+    }
