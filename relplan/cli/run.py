@@ -97,8 +97,8 @@ def run(
         help="mc: decisions per rollout (default: the episode's remaining horizon).",
     ),
     exploration: float = typer.Option(1.0, "--exploration", help="uct: UCB1 exploration constant."),
-    wave: int = typer.Option(
-        8, "--wave", help="uct: simulations descending together as one batch."
+    wave: int | None = typer.Option(
+        None, "--wave", help="uct: simulations run as one batch (default: sqrt of --rollouts)."
     ),
     episodes: int = typer.Option(10, "--episodes", "-e", help="Episodes to run."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random draw."),
@@ -233,7 +233,7 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
     opts_u = UCTOptions(
         **common,  # type: ignore[arg-type]
         exploration=float(kw["exploration"]),  # type: ignore[arg-type]
-        wave=int(kw["wave"]),  # type: ignore[call-overload]
+        wave=kw["wave"],  # type: ignore[arg-type]
     )
     return UCTPlanner(task, opts_u, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
 

@@ -20,7 +20,9 @@ the heuristic's value of the leaf itself). Returns are backed up along the path.
 Simulations run in *waves* of ``wave`` simulations that descend together as one batch
 on the simulator (with a virtual visit per selection so that the simulations of a wave
 spread out) and whose leaves are evaluated as one batch of rollouts; ``wave=1`` is
-textbook sequential UCT. The action executed is the root action with the highest mean
+textbook sequential UCT. The default, ``round(sqrt(N))``, balances the two costs: a wave
+is as slow as its longest rollout, and a wave's simulations do not see each other's
+results. The action executed is the root action with the highest mean
 return (ties random by seed). Between real steps the subtree of the actual outcome is
 kept and searched further (``reuse=False`` starts afresh).
 """
@@ -44,14 +46,14 @@ from relplan.sim.batch import BatchState, Simulator
 class UCTOptions(RolloutOptions):
     rollouts: int = 100  # simulations per real step
     exploration: float = 1.0
-    wave: int = 8
+    wave: int | None = None  # simulations per batch; None: round(sqrt(rollouts))
     reuse: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.rollouts < 1:
             raise ValueError(f"rollouts must be at least 1 (got {self.rollouts})")
-        if self.wave < 1:
+        if self.wave is not None and self.wave < 1:
             raise ValueError(f"wave must be at least 1 (got {self.wave})")
         if self.exploration < 0:
             raise ValueError(f"exploration must not be negative (got {self.exploration})")
@@ -144,8 +146,9 @@ class UCTPlanner:
             raise ValueError("the state has no applicable decision (is the episode over?)")
         self.root = root
         left = self.options.rollouts
+        wave = self.options.wave or max(1, round(math.sqrt(left)))
         while left > 0:
-            w = min(self.options.wave, left)
+            w = min(wave, left)
             self._wave(root, w, rng)
             left -= w
         tried = root.n > 0
