@@ -86,10 +86,13 @@ def _print_text(results: list[Episode]) -> None:
     data = summary(results)
     n = len(results)
     dead = sum(e.dead_end for e in results)
-    horizon = sum(e.truncated for e in results)
+    stuck = sum(e.stuck for e in results)
+    horizon = sum(e.truncated and not e.stuck for e in results)
     out.print(
         f"{n} episodes: success rate {data['success_rate']:.3f} "
-        f"({sum(e.success for e in results)} success, {dead} dead end, {horizon} horizon), "
+        f"({sum(e.success for e in results)} success, {dead} dead end, {horizon} horizon"
+        + (f", {stuck} without an applicable decision" if stuck else "")
+        + "), "
         f"mean decisions {data['mean_decisions']:.2f}, total decisions {data['total_decisions']}",
         markup=False,
     )

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import Protocol
 
 import numpy as np
@@ -64,14 +65,24 @@ class BatchState:
 
     @classmethod
     def from_states(cls, task: GroundTask, states: Sequence[R.State]) -> BatchState:
-        bs = cls.empty(len(states), task.n_facts)
-        for b, s in enumerate(states):
-            bs.facts[b, list(s.facts)] = True
-            for f, t in s.timers:
-                bs.timers[b, f] = t
-            bs.time[b] = s.time
-            bs.steps[b] = s.steps
-            bs.last[b] = s.last
+        """Reference states as one batch (not done). Vectorised: one scatter for all facts,
+        one for all timers, so planners can build large batches cheaply."""
+        n = len(states)
+        bs = cls.empty(n, task.n_facts)
+        if n == 0:
+            return bs
+        lens = [len(s.facts) for s in states]
+        cols = np.fromiter(chain.from_iterable(s.facts for s in states), np.int64, sum(lens))
+        bs.facts[np.repeat(np.arange(n), lens), cols] = True
+        tlens = [len(s.timers) for s in states]
+        if any(tlens):
+            pairs = np.array(
+                list(chain.from_iterable(s.timers for s in states)), dtype=np.float64
+            ).reshape(-1, 2)
+            bs.timers[np.repeat(np.arange(n), tlens), pairs[:, 0].astype(np.int64)] = pairs[:, 1]
+        bs.time[:] = np.fromiter((s.time for s in states), np.float64, n)
+        bs.steps[:] = np.fromiter((s.steps for s in states), np.int64, n)
+        bs.last[:] = np.fromiter((s.last for s in states), np.int64, n)
         return bs
 
     def state(self, b: int) -> R.State:

@@ -61,6 +61,7 @@ class Episode:
     decisions: int
     time: float
     ret: float  # the discounted return
+    stuck: bool = False  # ended because no decision was applicable (WAIT disabled)
     trace: list[TraceStep] | None = field(default=None)
 
     @property
@@ -69,6 +70,8 @@ class Episode:
             return "success"
         if self.dead_end:
             return "dead end"
+        if self.stuck:
+            return "no decision"
         return "horizon"
 
     def to_json(self) -> dict[str, object]:
@@ -111,9 +114,18 @@ def _batch(
     ret = np.zeros(n)
     weight = np.ones(n)
     traces: list[list[TraceStep]] = [[] for _ in range(n)]
+    stuck = np.zeros(n, dtype=bool)
     while not bs.done.all():
+        app = sim.applicable(bs)
+        # Without WAIT a state may offer no decision at all: the episode ends there.
+        none = ~bs.done & ~app.any(1)
+        if none.any():
+            stuck |= none
+            bs.truncated |= none
+            if bs.done.all():
+                break
         live = ~bs.done
-        decisions = random_decisions(sim.applicable(bs), policy)
+        decisions = random_decisions(app, policy)
         before = bs.facts.copy() if trace else None
         rewards = sim.step(bs, decisions, draws)
         ret += np.where(live, weight * rewards, 0.0)
@@ -136,6 +148,7 @@ def _batch(
             success=bool(bs.success[b]),
             dead_end=bool(bs.dead_end[b]),
             truncated=bool(bs.truncated[b]),
+            stuck=bool(stuck[b]),
             decisions=int(bs.steps[b]),
             time=float(bs.time[b]),
             ret=float(ret[b]),

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from relplan.ground import GroundTask, ground
-from relplan.lang.load import load_file
+from relplan.lang.load import load_file, load_text
 from relplan.sim.batch import BatchState, RecordingDraws, ReferenceBatch, RngBatchDraws
 from relplan.sim.engine import FastEngine
 from relplan.sim.episodes import random_decisions
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
 FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
 
 
@@ -25,8 +26,8 @@ def whole_tasks() -> list[Path]:
     )
 
 
-def load_task(path: Path) -> GroundTask:
-    result = load_file(path)
+def load_task(path: Path, text: str | None = None) -> GroundTask:
+    result = load_file(path) if text is None else load_text(text, name=str(path))
     assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
     return ground(result.domain)
 
@@ -77,6 +78,12 @@ def replay(task: GroundTask, n: int, seed: int) -> dict[str, int]:
     while not bf.done.all():
         app = fast.applicable(bf)
         assert np.array_equal(app, ref.applicable(br)), f"step {steps}: applicable sets differ"
+        # Without WAIT a row may have no decision: it ends there (as `relplan simulate` does).
+        stuck = ~bf.done & ~app.any(1)
+        bf.truncated |= stuck
+        br.truncated |= stuck
+        if bf.done.all():
+            break
         decisions = random_decisions(app, policy)
         rec.log.clear()
         rew_f = fast.step(bf, decisions, rec)
@@ -111,6 +118,25 @@ def test_fast_engine_agrees_with_reference(path: Path) -> None:
     # Every episode ended, one way or another, and decisions were really taken.
     assert total["success"] + total["dead_end"] + total["truncated"] == EPISODES
     assert total["decisions"] >= EPISODES
+
+
+EDGE = FIXTURES / "edge-cases.rules"
+EDGE_VARIANTS = {
+    "edge": lambda t: t,
+    "edge-nowait": lambda t: t.replace("wait = on", "wait = off"),
+    "edge-chain-limit": lambda t: t.replace("max_chaining = 30", "max_chaining = 3"),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(EDGE_VARIANTS))
+def test_agreement_on_edge_cases(variant: str) -> None:
+    text = EDGE_VARIANTS[variant](EDGE.read_text("utf-8"))
+    task = load_task(EDGE, text)
+    total = 0
+    for k in range(2):
+        stats = replay(task, 250, seed=31 * k + 3)
+        total += stats["success"] + stats["dead_end"] + stats["truncated"]
+    assert total == 500
 
 
 def test_corpus_is_found() -> None:

@@ -1,0 +1,96 @@
+"""`relplan simulate`: per-episode outcomes, summary, trace, engines, chaining loops."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from relplan.cli import app
+
+ROOT = Path(__file__).resolve().parents[2]
+DOMAINS = ROOT / "domains"
+LOOPING = ROOT / "tests" / "sim" / "fixtures" / "looping.rules"
+runner = CliRunner()
+
+
+def simulate(*args: str) -> dict:
+    result = runner.invoke(app, ["simulate", *args, "--format", "json"])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.stdout)
+
+
+def test_json_report_keys_and_consistency() -> None:
+    report = simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "40", "--seed", "3")
+    assert set(report) == {"episodes", "success_rate", "mean_decisions", "total_decisions"}
+    eps = report["episodes"]
+    assert len(eps) == 40
+    for e in eps:
+        assert set(e) == {"success", "dead_end", "decisions", "time", "return"}
+        assert not (e["success"] and e["dead_end"]) and e["decisions"] >= 1
+        # step cost 1 per decision, +100 at the goal, -100 at a dead end (discount 1)
+        expected = -e["decisions"] + 100 * e["success"] - 100 * e["dead_end"]
+        assert e["return"] == expected
+    assert report["total_decisions"] == sum(e["decisions"] for e in eps)
+    assert report["mean_decisions"] == report["total_decisions"] / 40
+    assert report["success_rate"] == sum(e["success"] for e in eps) / 40
+    # random play on the toolbox mostly ends with two arms holding screws
+    assert sum(e["dead_end"] for e in eps) > 20
+
+
+def test_horizon_domain_ends_at_100_decisions() -> None:
+    report = simulate(str(DOMAINS / "toolbox-horizon.rules"), "--episodes", "20", "--seed", "1")
+    for e in report["episodes"]:
+        assert not e["dead_end"]
+        assert e["success"] or e["decisions"] == 100
+
+
+def test_seed_determinism_and_engines_agree() -> None:
+    args = [str(DOMAINS / "toolbox.rules"), "--episodes", "25", "--seed", "9"]
+    fast = simulate(*args)
+    assert simulate(*args) == fast
+    assert simulate(*args, "--engine", "reference") == fast
+    assert simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "25", "--seed", "10") != fast
+
+
+def test_text_output_and_trace() -> None:
+    args = ["simulate", str(DOMAINS / "toolbox.rules"), "--episodes", "2", "--seed", "3"]
+    plain = runner.invoke(app, args)
+    assert plain.exit_code == 0
+    lines = plain.stdout.splitlines()
+    assert lines[0].startswith("episode 1: ") and "decisions" in lines[0]
+    assert lines[-1].startswith("2 episodes: success rate")
+    traced = runner.invoke(app, [*args, "--trace"])
+    assert traced.exit_code == 0
+    steps = [x for x in traced.stdout.splitlines() if x.startswith("  ")]
+    assert steps and "+(busy" in traced.stdout and "WAIT" in traced.stdout
+    # one trace line per decision
+    report = simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "2", "--seed", "3")
+    assert len(steps) == report["total_decisions"]
+
+
+def test_trace_in_json_lists_changed_facts() -> None:
+    report = simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "1", "--seed", "0", "--trace")
+    trace = report["episodes"][0]["trace"]
+    assert len(trace) == report["episodes"][0]["decisions"]
+    first = trace[0]
+    assert first["decision"].startswith("activate_") or first["decision"] == "WAIT"
+    assert all(f.startswith("(") for s in trace for f in s["added"] + s["removed"])
+
+
+def test_chaining_loop_is_a_diagnostic_naming_the_rules() -> None:
+    for engine in ("fast", "reference"):
+        result = runner.invoke(app, ["simulate", str(LOOPING), "--engine", engine])
+        assert result.exit_code == 1
+        assert "RP302" in result.stderr and "turn_off" in result.stderr
+        assert "Traceback" not in result.output
+    fast = runner.invoke(app, ["simulate", str(LOOPING)])
+    assert "turn_on" in fast.stderr
+
+
+def test_bad_arguments() -> None:
+    bad = runner.invoke(app, ["simulate", str(DOMAINS / "toolbox.rules"), "--episodes", "0"])
+    assert bad.exit_code == 1 and "at least 1" in bad.stderr
+    policy = runner.invoke(app, ["simulate", str(DOMAINS / "toolbox.rules"), "--policy", "smart"])
+    assert policy.exit_code != 0
