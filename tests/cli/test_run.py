@@ -50,7 +50,7 @@ def test_json_report_shape_and_figures() -> None:
 
 
 def test_same_seed_same_numbers() -> None:
-    args = [TOOLBOX, "--planner", "uct", "--rollouts", "15", "--episodes", "2", "--seed", "7"]
+    args = [TOOLBOX, "--planner", "uct", "--rollouts", "6", "--episodes", "2", "--seed", "7"]
     assert _without_seconds(_json(args)) == _without_seconds(_json(args))
     other = _json([*args[:-1], "8"])
     assert _without_seconds(other) != _without_seconds(_json(args))

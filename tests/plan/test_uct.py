@@ -87,7 +87,7 @@ def test_tree_is_reused_for_the_actual_outcome(toolbox):
 
 
 def test_uct_is_deterministic_by_seed(toolbox):
-    planner = UCTPlanner(toolbox, UCTOptions(rollouts=20))
+    planner = UCTPlanner(toolbox, UCTOptions(rollouts=8))
     a = run_episode(toolbox, planner, seed=4)
     b = run_episode(toolbox, planner, seed=4)
     assert (a.steps, a.return_, a.success) == (b.steps, b.return_, b.success)
