@@ -247,7 +247,9 @@ def test_unmappable_input_is_an_error_naming_the_line(
     hits = [d for d in errors if d.is_error and words in d.message]
     assert hits, [d.message for d in errors]
     assert hits[0].span.line == line
-    assert "line" in info.value.render() or hits[0].span.line
+    # rendered like a compiler error: file:line:col, the source line and a caret
+    rendered = info.value.render()
+    assert f"t.g:{line}:" in rendered and "^" in rendered
 
 
 def test_a_missing_file_is_an_error(tmp_path: Path) -> None:
