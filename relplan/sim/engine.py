@@ -33,6 +33,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
+try:  # scipy's CSR x dense kernel without the operator's Python dispatch (~45 us a call)
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a scipy without the private module
+    _csr_matvecs = None
+
 from relplan.ground.task import Effect, GroundRule, GroundTask
 from relplan.sim.batch import BatchDraws, BatchState, as_draws
 from relplan.sim.reference import EPS, IDLE_WAIT, ChainingError
@@ -84,6 +89,8 @@ class ConjunctionMatrix:
             shape=(self.n, n_facts),
         ).tocsr()
         wt.sum_duplicates()
+        wt.indptr = wt.indptr.astype(np.int32)  # one index type for the kernel call
+        wt.indices = wt.indices.astype(np.int32)
         self.wt = wt
         self.target = target.astype(self.dtype)[:, None]
         self.dense = dense
@@ -96,12 +103,17 @@ class ConjunctionMatrix:
             return np.zeros((0, facts.shape[0]), dtype=bool)
         if self.dense:
             return ((facts.astype(np.float32) @ self.w) == self.target.T).T
-        x = (
-            np.ascontiguousarray(facts.T).view(self.dtype)
-            if self.dtype == np.int8
-            else (np.ascontiguousarray(facts.T, dtype=self.dtype))
-        )
-        return (self.wt @ x) == self.target
+        if self.dtype == np.int8:
+            x = np.ascontiguousarray(facts.T).view(np.int8)
+        else:
+            x = np.ascontiguousarray(facts.T, dtype=self.dtype)
+        if _csr_matvecs is None:
+            return (self.wt @ x) == self.target
+        k = facts.shape[0]
+        y = np.zeros((self.n, k), dtype=self.dtype)
+        wt = self.wt
+        _csr_matvecs(self.n, self.n_facts, k, wt.indptr, wt.indices, wt.data, x.ravel(), y.ravel())
+        return y == self.target
 
     def __call__(self, facts: np.ndarray) -> np.ndarray:
         """(k, F) bool -> (k, C) bool."""
@@ -138,13 +150,18 @@ class _EffectTable:
     def positions(self, base: np.ndarray, e: np.ndarray):
         """Flat positions touched by effects ``e`` applied to rows starting at ``base``."""
         b = base[:, None]
-        dels = (b + self.del_idx[e])[self.del_ok[e]]
-        tdels = (b + self.tdel_idx[e])[self.tdel_ok[e]]
-        sets = (b + self.set_idx[e])[self.set_ok[e]]
-        ok = self.st_ok[e]
-        starts = (b + self.st_idx[e])[ok]
-        durs = self.st_dur[e][ok]
-        return dels, tdels, sets, starts, durs
+
+        def pick(idx: np.ndarray, ok: np.ndarray) -> np.ndarray:
+            return (b + np.take(idx, e, axis=0))[np.take(ok, e, axis=0)]
+
+        ok = np.take(self.st_ok, e, axis=0)
+        return (
+            pick(self.del_idx, self.del_ok),
+            pick(self.tdel_idx, self.tdel_ok),
+            pick(self.set_idx, self.set_ok),
+            (b + np.take(self.st_idx, e, axis=0))[ok],
+            np.take(self.st_dur, e, axis=0)[ok],
+        )
 
 
 def _thresholds(rules: Sequence[GroundRule]) -> np.ndarray:
@@ -235,7 +252,8 @@ class FastEngine:
             self.init_facts[f] = True
             self.init_timers[f] = t
         # Applicability computed by the last step/reset: (facts, done, (B, D) bool). It is
-        # served by applicable() only when the batch's facts and done flags equal these.
+        # served (once) by applicable() only when the batch's facts and done flags equal these.
+
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # -- the protocol ---------------------------------------------------------------------
@@ -259,7 +277,8 @@ class FastEngine:
             and np.array_equal(c[1], done)
             and np.array_equal(c[0], bs.facts)
         ):
-            return c[2].copy()
+            self._cache = None  # served once: the caller owns the array from now on
+            return c[2]
         if not done.any():
             return self.decision_matrix(bs.facts)
         out = np.zeros((len(bs), self.n_decisions), dtype=bool)
@@ -282,7 +301,9 @@ class FastEngine:
         dec = np.asarray(decisions, dtype=np.int64).reshape(-1)
         if dec.shape[0] != n:
             raise ValueError(f"expected {n} decisions, got {dec.shape[0]}")
-        dec = dec[rows]
+        # All rows live (the common case): slices instead of fancy indexing.
+        sel: slice | np.ndarray = slice(None) if rows.size == n else rows
+        dec = dec[sel]
         if dec.min() < 0 or dec.max() >= self.n_decisions:
             raise ValueError(f"decision index out of range 0..{self.n_decisions - 1}")
         facts, timers = bs.facts, bs.timers
@@ -315,7 +336,7 @@ class FastEngine:
             dead = ~success & cond[self.dead_cols].any(0)
         else:
             dead = np.zeros(rows.size, dtype=bool)
-        steps = bs.steps[rows] + 1
+        steps = bs.steps[sel] + 1
         trunc = ~(success | dead) & (steps >= self.horizon)
 
         o = self.task.options
@@ -325,14 +346,14 @@ class FastEngine:
             r = np.where(cond[cols].any(0), r + value, r)
         r = np.where(success, r + o.goal_reward, r)
         r = np.where(dead, r - o.dead_end_cost, r)
-        rewards[rows] = r
+        rewards[sel] = r
 
-        bs.time[rows] += duration
-        bs.steps[rows] = steps
-        bs.last[rows] = dec
-        bs.success[rows] = success
-        bs.dead_end[rows] = dead
-        bs.truncated[rows] = trunc
+        bs.time[sel] += duration
+        bs.steps[sel] = steps
+        bs.last[sel] = dec
+        bs.success[sel] = success
+        bs.dead_end[sel] = dead
+        bs.truncated[sel] = trunc
         self._remember(bs, rows, dec_app)
         return rewards
 
@@ -345,7 +366,8 @@ class FastEngine:
         cols = self.timer_cols
         w = np.full(rows.size, np.inf)
         if cols.size:
-            ri, ci = np.nonzero(facts[rows][:, cols])
+            # np.take of whole rows, then the timer columns: ~5x faster than 2-d fancy indexing
+            ri, ci = np.divmod(np.flatnonzero(np.take(facts, rows, axis=0)[:, cols]), cols.size)
             flat = rows[ri] * self.n_facts + cols[ci]
             t = tf[flat]
             run = t > 0
@@ -378,10 +400,12 @@ class FastEngine:
         rounds = 0
         recent: deque[np.ndarray] = deque(maxlen=8)  # the rules fired in the last rounds
         while active.size:
-            sat = self.round_matrix.holds(facts if active.size == n else facts[active])
-            if where is None:
-                cond[:] = sat[self._cond_rows]
-                dec[:] = sat[self._dec_rows]
+            sat = self.round_matrix.holds(
+                facts if active.size == n else np.take(facts, active, axis=0)
+            )
+            if where is None:  # the first round covers all rows: keep views, no copies
+                cond = sat[self._cond_rows]
+                dec = sat[self._dec_rows]
             else:
                 cond[:, where] = sat[self._cond_rows]
                 dec[:, where] = sat[self._dec_rows]
@@ -410,16 +434,21 @@ class FastEngine:
                 tf[starts] = 0.0
                 np.maximum.at(tf, starts, durs)
             changed = (ff[touched] != before_f) | (tf[touched] != before_t)
-            active = np.unique(touched[changed] // F)
+            mark = np.zeros(n, dtype=bool)
+            mark[touched[changed] // F] = True
+            active = np.flatnonzero(mark)
             where = np.searchsorted(rows, active)
             rounds += 1
         return cond, dec
 
     def _remember(self, bs: BatchState, rows: np.ndarray, dec: np.ndarray) -> None:
         """Keep the applicability of the rows' final states for the next applicable()."""
-        app = np.zeros((len(bs), self.n_decisions), dtype=bool)
         done = bs.done
-        app[rows] = dec.T
+        if rows.size == len(bs):
+            app = np.ascontiguousarray(dec.T)
+        else:
+            app = np.zeros((len(bs), self.n_decisions), dtype=bool)
+            app[rows] = dec.T
         app[done] = False
         self._cache = (bs.facts.copy(), done, app)
 
