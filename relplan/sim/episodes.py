@@ -23,13 +23,15 @@ def random_decisions(applicable: np.ndarray, rng: np.random.Generator) -> np.nda
     Rows with no applicable decision (done rows) get 0. Draws one uniform per row."""
     b, d = applicable.shape
     u = rng.random(b)
-    counts = np.count_nonzero(applicable, axis=1)
-    flat = np.flatnonzero(applicable)
+    flat = np.flatnonzero(applicable)  # row-major: each row's choices, in index order
+    if flat.size == 0:
+        return np.zeros(b, dtype=np.int64)
+    counts = np.bincount(flat // d, minlength=b)
     first = np.cumsum(counts) - counts
-    pick = np.minimum((u * counts).astype(np.int64), np.maximum(counts - 1, 0))
-    out = np.zeros(b, dtype=np.int64)
-    ok = counts > 0
-    out[ok] = flat[(first + pick)[ok]] - np.flatnonzero(ok) * d
+    # u < 1, so floor(u * count) < count: the pick stays within the row's choices.
+    pick = (u * counts).astype(np.int64)
+    out = flat[np.minimum(first + pick, flat.size - 1)] % d
+    out[counts == 0] = 0
     return out
 
 
