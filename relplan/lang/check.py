@@ -283,7 +283,11 @@ class _Checker:
         if arg in scope:
             var = scope[arg]
             vt = var.type or A.ROOT_TYPE
-            if self.types.known(vt) and self.types.known(typ) and not self.types.compatible(vt, typ):
+            if (
+                self.types.known(vt)
+                and self.types.known(typ)
+                and not self.types.compatible(vt, typ)
+            ):
                 self.out.append(
                     error(
                         "RP106",
@@ -505,7 +509,9 @@ class _Checker:
     # -- sections -------------------------------------------------------------------
     def sections(self) -> None:
         for lit in self.d.start:
-            self.literal(lit, {}, where="the start state", allow_duration=True, allow_negation=False)
+            self.literal(
+                lit, {}, where="the start state", allow_duration=True, allow_negation=False
+            )
         for lit in self.d.goal:
             self.literal(lit, {}, where="the goal")
         for cond in self.d.deadends:
@@ -514,10 +520,21 @@ class _Checker:
                 self.literal(lit, scope, where="a dead-end condition")
             self.unused_variables(cond.variables, cond.literals, "a dead-end condition")
         for term in self.d.reward_terms:
+            if not math.isfinite(term.value):
+                self.out.append(
+                    error(
+                        "RP210",
+                        "a reward term's value must be a finite number",
+                        term.span,
+                        "e.g. `reward -3 { ... }`",
+                    )
+                )
             scope = self.scope_of(term.condition.variables, "a reward term")
             for lit in term.condition.literals:
                 self.literal(lit, scope, where="a reward term")
-            self.unused_variables(term.condition.variables, term.condition.literals, "a reward term")
+            self.unused_variables(
+                term.condition.variables, term.condition.literals, "a reward term"
+            )
         if not self.d.goal:
             self.out.append(
                 warning(

@@ -18,6 +18,7 @@ comments and long literal sets wrap at ``width`` columns.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -54,6 +55,7 @@ class SourceLayout:
     opens: list[Pos] = field(default_factory=list)  # `{`
     closes: list[Pos] = field(default_factory=list)  # `}`
     brackets: list[Pos] = field(default_factory=list)  # `[`
+    blank_lines: set[int] = field(default_factory=set)
 
 
 def scan(text: str) -> SourceLayout:
@@ -62,6 +64,7 @@ def scan(text: str) -> SourceLayout:
     layout = SourceLayout()
     lines = text.split("\n")
     blank = [not ln.strip() for ln in lines]
+    layout.blank_lines = {i + 1 for i, b in enumerate(blank) if b}
     for i, ln in enumerate(lines):
         in_string = False
         for j, ch in enumerate(ln):
@@ -117,9 +120,28 @@ def _end(span: A.Span) -> Pos | None:
     return (span.end_line, max(span.end_column - 1, 1)) if span.end_line else None
 
 
+def _num(x: float, duration: bool = False) -> str:
+    """A number as NUMBER text; an overflowing literal like `1e999` parsed as infinity,
+    which has no decimal spelling, so it is written back as one."""
+    if math.isinf(x):
+        return "1e999" if x > 0 else "-1e999"
+    return A.format_duration(x) if duration else A.format_number(x)
+
+
+def _lit(lit: A.Literal) -> str:
+    """`(pred a b)`, `(act a)=1.0`, `(Terminate act a)!` (Literal.__str__ but with _num)."""
+    head = f"{A.TERMINATE} {lit.predicate}" if lit.terminate else lit.predicate
+    text = "(" + " ".join((head, *lit.args)) + ")"
+    if lit.negated:
+        text += "!"
+    if lit.duration is not None:
+        text += "=" + _num(lit.duration, duration=True)
+    return text
+
+
 def _prob(p: float) -> str:
     """Probabilities keep the thesis's spelling: `.9`, `.25`, `1`, `0`."""
-    text = A.format_number(p)
+    text = _num(p)
     if text.startswith("0."):
         return text[1:]
     if text.startswith("-0."):
@@ -134,7 +156,7 @@ _FACTOR_SETTINGS = {"discount"}
 def _value(name: str, v: float | str) -> str:
     if isinstance(v, str):
         return v
-    return A.format_duration(v) if name in _FACTOR_SETTINGS else A.format_number(v)
+    return _num(v, duration=name in _FACTOR_SETTINGS)
 
 
 def _runs(items: Sequence, key) -> list[list]:
@@ -187,7 +209,7 @@ class _Printer:
             return
         spans = [lit.span for lit in lits]
         if self.layout is None or not all(s.line for s in spans):
-            words = [str(lit) for lit in lits]
+            words = [_lit(lit) for lit in lits]
             self.wrapped(indent, f"{prefix}{{", words, " }", pos)
             return
         first, last = _start(spans[0]), _end(spans[-1])
@@ -198,7 +220,7 @@ class _Printer:
         tokens: list[tuple[str, int, int, Pos | None]] = []
         tokens.append(("{", *(2 * [open_pos[0] if open_pos else spans[0].line]), open_pos))
         tokens.extend(
-            (str(lit), s.line, s.end_line, (s.line, s.column)) for lit, s in zip(lits, spans)
+            (_lit(lit), s.line, s.end_line, (s.line, s.column)) for lit, s in zip(lits, spans)
         )
         close_line = close_pos[0] if close_pos else spans[-1].end_line
         tokens.append(("}", close_line, close_line, close_pos))
@@ -313,7 +335,7 @@ class _Printer:
         if isinstance(e, A.Setting):
             self.setting(indent, e)
         else:
-            self.condition(indent, f"reward {A.format_number(e.value)}", e.condition, e.span)
+            self.condition(indent, f"reward {_num(e.value)}", e.condition, e.span)
 
     def rule(self, r: A.Rule) -> None:
         keyword = "DecisionRule" if r.kind == "decision" else "Rule"
@@ -389,6 +411,19 @@ def _render(lines: list[_Line]) -> str:
     return "\n".join(out) + "\n"
 
 
+_HEADER_ITEMS = (A.DomainName, A.ProblemName, A.Include)
+
+
+def _separated(a: A.Item, b: A.Item, layout: SourceLayout | None) -> bool:
+    """Items are separated by a blank line, except one-line header items (`domain`,
+    `problem`, `include`) in a row, which keep the choice made in the source."""
+    if not (isinstance(a, _HEADER_ITEMS) and isinstance(b, _HEADER_ITEMS)):
+        return True
+    if layout is None or not a.span.end_line or not b.span.line:
+        return False
+    return any(n in layout.blank_lines for n in range(a.span.end_line + 1, b.span.line))
+
+
 def format_file(rf: A.RulesFile, source: str | None = None, width: int = WIDTH) -> str:
     """The canonical text of a file. Pass the ``source`` it was parsed from to keep its
     comments and the line breaks inside its literal sets."""
@@ -396,9 +431,7 @@ def format_file(rf: A.RulesFile, source: str | None = None, width: int = WIDTH) 
     printer = _Printer(layout, width)
     previous: A.Item | None = None
     for item in rf.items:
-        if previous is not None and not (
-            isinstance(item, A.Include) and isinstance(previous, A.Include)
-        ):
+        if previous is not None and _separated(previous, item, layout):
             printer.blank()
         printer.item(item)
         previous = item

@@ -34,12 +34,19 @@ class LoadResult:
         return [d for d in self.diagnostics if d.is_error]
 
 
-def read_source(path: Path, display: str, span: A.Span | None = None) -> tuple[str | None, list[Diagnostic]]:
+def read_source(
+    path: Path, display: str, span: A.Span | None = None
+) -> tuple[str | None, list[Diagnostic]]:
     """Read a file as UTF-8 text, or say in a diagnostic why it cannot be read."""
     where = span or A.Span(file=display)
     try:
         if path.is_dir():
             return None, [error("RP001", f"`{display}` is a directory, not a rules file", where)]
+        if path.exists() and not path.is_file():
+            # A device or a pipe (`/dev/zero`, a FIFO) could block or never end.
+            return None, [
+                error("RP001", f"`{display}` is not a regular file", where, "pass a .rules file")
+            ]
         size = path.stat().st_size
         if size > MAX_SOURCE_BYTES:
             return None, [
