@@ -9,6 +9,13 @@ Three solvers, one answer:
 * **primal** (features ≤ rows): eigendecomposition of the centred Gram matrix XcᵀXc (p×p);
 * **dual** (features > rows): eigendecomposition of the centred kernel XcXcᵀ (n×n), then
   ``β = Xcᵀ (XcXcᵀ + λI)⁻¹ yc`` -- the thesis's FF2A (6,600 features, 1,500 rows) is this case;
+* **factored** (state-action rows, FA / FF2A): the rows of one state share their state
+  columns, so ``X = [G S | A]`` with ``G`` the row-to-state map, ``S`` the m distinct state
+  rows and ``A`` the action columns. With ``SSᵀ = VΛVᵀ`` and ``W = SᵀVΛ^(-1/2)`` (orthonormal
+  columns), ``X = [G VΛ^(1/2) | A] · blockdiag(W, I)ᵀ``: ridge on the n×(m+q) matrix
+  ``Z = H[G VΛ^(1/2) | A]`` gives ω and ``β = blockdiag(W, I) ω`` exactly (ridge is invariant
+  under an orthonormal change of basis of the row space). For the thesis's FF2A data this
+  replaces 1,500×1,500 decompositions by 500×500 and 530×530 ones;
 * **iterative** (both large): LSQR on the centred operator with damping √λ, never
   forming a dense matrix.
 
@@ -34,7 +41,7 @@ import scipy.sparse.linalg as spla
 
 from relplan.learn.errors import LearnError
 
-Solver = Literal["auto", "primal", "dual", "iterative"]
+Solver = Literal["auto", "primal", "dual", "factored", "iterative"]
 DEFAULT_LAMBDAS: tuple[float, ...] = (1e-6, 1e-4, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 DEFAULT_FOLDS = 5
 # Above this many rows *and* features a dense decomposition no longer pays: go iterative.
@@ -56,10 +63,16 @@ def _dense(A: np.ndarray | sp.spmatrix) -> np.ndarray:
     return A.toarray() if sp.issparse(A) else np.asarray(A)
 
 
-def choose_solver(n_rows: int, n_features: int, solver: Solver = "auto") -> str:
+def choose_solver(
+    n_rows: int, n_features: int, solver: Solver = "auto", factored_rank: int | None = None
+) -> str:
+    """``factored_rank`` is m + q for state-action rows (None when the rows are not grouped)."""
     if solver != "auto":
         return solver
-    if min(n_rows, n_features) > DENSE_LIMIT:
+    small = min(n_rows, n_features)
+    if factored_rank is not None and factored_rank < small and factored_rank <= DENSE_LIMIT:
+        return "factored"
+    if small > DENSE_LIMIT:
         return "iterative"
     # Centring removes one rank: the p×p Gram is regular only when p < n.
     return "primal" if n_features < n_rows else "dual"
@@ -68,7 +81,17 @@ def choose_solver(n_rows: int, n_features: int, solver: Solver = "auto") -> str:
 class RidgePath:
     """A ridge fit prepared for many λ: decompose once, then ``coef(λ)`` is cheap."""
 
-    def __init__(self, X: Matrix, y: np.ndarray, solver: Solver = "auto"):
+    def __init__(
+        self,
+        X: Matrix,
+        y: np.ndarray,
+        solver: Solver = "auto",
+        *,
+        groups: np.ndarray | None = None,
+        state_columns: int | None = None,
+    ):
+        """``groups`` and ``state_columns``: rows of one group are equal in the columns
+        ``[0, state_columns)`` (one state's action rows); they enable the factored solver."""
         X = _as_matrix(X)
         y = np.asarray(y, dtype=np.float64).ravel()
         n, p = X.shape
@@ -87,7 +110,17 @@ class RidgePath:
         self.used = used
         Xu = X[:, used]
         self.x_mean = np.asarray(Xu.mean(axis=0)).ravel()
-        self.solver = choose_solver(n, len(used), solver)
+        fact_rank = None
+        c0 = 0
+        if groups is not None and state_columns is not None:
+            groups = np.asarray(groups)
+            if len(groups) != n:
+                raise ValueError(f"groups has {len(groups)} entries for {n} rows")
+            c0 = int(np.searchsorted(used, state_columns))  # state columns among the used ones
+            fact_rank = len(np.unique(groups)) + (len(used) - c0)
+        elif solver == "factored":
+            raise ValueError("the factored solver needs groups and state_columns")
+        self.solver = choose_solver(n, len(used), solver, fact_rank)
         self._Xu = Xu
         self._yc = yc
         xm = self.x_mean
@@ -106,8 +139,28 @@ class RidgePath:
             self._w, U = _eigh(Kc)
             self._U = U
             self._Uy = U.T @ yc
+        elif self.solver == "factored":
+            assert groups is not None
+            self._prepare_factored(Xu, yc, groups, c0)
         elif self.solver != "iterative":
             raise ValueError(f"unknown solver {solver!r}")
+
+    def _prepare_factored(
+        self, Xu: np.ndarray | sp.csr_matrix, yc: np.ndarray, groups: np.ndarray, c0: int
+    ) -> None:
+        _, first, inverse = np.unique(groups, return_index=True, return_inverse=True)
+        S = Xu[first][:, :c0]  # the distinct state rows (m × state columns)
+        A = _dense(Xu[:, c0:])  # the per-row (action) columns
+        lam_s, V = _eigh(_dense(S @ S.T))
+        keep = lam_s > 1e-10 * max(float(lam_s.max(initial=0.0)), 1.0)
+        V, root = V[:, keep], np.sqrt(lam_s[keep])
+        U = np.hstack([(V * root)[inverse], A])
+        Z = U - U.mean(axis=0)
+        self._w, Q = _eigh(Z.T @ Z)
+        self._Q = Q
+        self._Qy = Q.T @ (Z.T @ yc)
+        self._S = S
+        self._Vs = V / root  # W ω_s = Sᵀ (V Λ^(-1/2) ω_s)
 
     def coef(self, lam: float) -> tuple[np.ndarray, float]:
         """(β over all columns, intercept) for penalty ``lam``."""
@@ -128,6 +181,11 @@ class RidgePath:
             alpha = self._U @ (self._Uy / _shift(self._w, lam))
             # Xcᵀα = Xᵀα - x̄ Σα: written this way the centring's null direction cancels.
             return np.asarray(self._Xu.T @ alpha).ravel() - self.x_mean * alpha.sum()
+        if self.solver == "factored":
+            omega = self._Q @ (self._Qy / _shift(self._w, lam))
+            r = self._Vs.shape[1]
+            beta_s = np.asarray(self._S.T @ (self._Vs @ omega[:r])).ravel()
+            return np.concatenate([beta_s, omega[r:]])
         return _lsqr(self._Xu, self.x_mean, self._yc, lam)
 
 
@@ -218,19 +276,29 @@ def cross_validate(
     groups: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
     solver: Solver = "auto",
+    state_columns: int | None = None,
 ) -> np.ndarray:
-    """Mean squared error on held-out rows for each λ (k-fold, one decomposition per fold)."""
+    """Mean squared error on held-out rows for each λ (k-fold, one decomposition per fold).
+
+    With ``state_columns`` the groups' rows share those columns (see :class:`RidgePath`)."""
     X = _as_matrix(X)
     y = np.asarray(y, dtype=np.float64).ravel()
     if k < 2:
         raise LearnError(f"cross validation needs at least 2 folds, got {k}")
+    given = groups is not None
     groups = np.arange(len(y)) if groups is None else np.asarray(groups)
     folds = fold_ids(groups, k, rng if rng is not None else np.random.default_rng(0))
     sse = np.zeros(len(lambdas))
     for f in np.unique(folds):
         train = np.flatnonzero(folds != f)
         test = np.flatnonzero(folds == f)
-        path = RidgePath(X[train], y[train], solver)
+        path = RidgePath(
+            X[train],
+            y[train],
+            solver,
+            groups=groups[train] if given else None,
+            state_columns=state_columns if given else None,
+        )
         Xt = X[test]
         for li, lam in enumerate(lambdas):
             beta, b = path.coef(lam)
@@ -274,6 +342,7 @@ def fit_ridge(
     y_test: np.ndarray | None = None,
     rng: np.random.Generator | None = None,
     solver: Solver = "auto",
+    state_columns: int | None = None,
 ) -> FitResult:
     """Fit over the grid (plus ``lam`` if given), report χ per λ, keep the chosen λ.
 
@@ -286,10 +355,14 @@ def fit_ridge(
     if not grid:
         raise LearnError("the λ grid is empty")
     sigma2 = sample_variance(y)
-    path = RidgePath(X, y, solver)
+    path = RidgePath(
+        X, y, solver, groups=groups, state_columns=state_columns if groups is not None else None
+    )
     n_groups = len(np.unique(groups)) if groups is not None else len(y)
     if n_groups >= 2:
-        cv = cross_validate(X, y, grid, k=k, groups=groups, rng=rng, solver=solver)
+        cv = cross_validate(
+            X, y, grid, k=k, groups=groups, rng=rng, solver=solver, state_columns=state_columns
+        )
     elif lam is None:
         raise LearnError(
             "choosing λ by cross validation needs at least two states", "give --lambda VALUE"

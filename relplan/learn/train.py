@@ -68,6 +68,8 @@ def fit_model(
         X_test=None if d_test is None else d_test.X,
         y_test=None if d_test is None else d_test.y,
         rng=np.random.default_rng(seed),
+        # a state's action rows share its state columns: lets ridge use the factored solver
+        state_columns=space.action_offset if kind.actions else None,
     )
     row = fit.row(fit.lam)
     info = TrainingInfo(

@@ -142,3 +142,37 @@ def test_degenerate_inputs() -> None:
     # all-zero design: only the intercept
     beta, b = RidgePath(np.zeros((4, 3)), np.array([1.0, 2.0, 3.0, 4.0])).coef(1.0)
     assert beta.tolist() == [0, 0, 0] and b == 2.5
+
+
+def state_action_design(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """FA-shaped rows: 3 action rows per state, sharing the state's columns."""
+    rng = np.random.default_rng(seed)
+    m, q, ps = 40, 8, 150
+    S = (rng.random((m, ps)) < 0.15).astype(float)
+    rows, groups = [], []
+    for g in range(m):
+        for a in rng.choice(q, 3, replace=False):
+            rows.append(np.concatenate([S[g], np.eye(q)[a]]))
+            groups.append(g)
+    X = np.array(rows)
+    y = X @ rng.normal(size=ps + q) + rng.normal(size=len(X)) + 10
+    return X, y, np.array(groups), ps
+
+
+@pytest.mark.parametrize(("lam", "tol"), [(1e-6, 1e-6), (1e-2, 1e-8), (1.0, 1e-8), (100.0, 1e-8)])
+def test_factored_solver_for_state_action_rows_matches_lstsq(lam: float, tol: float) -> None:
+    X, y, groups, ps = state_action_design()
+    path = RidgePath(sp.csr_matrix(X), y, groups=groups, state_columns=ps)
+    assert path.solver == "factored"  # 40 states + 8 actions < 120 rows < 158 columns
+    beta, b = path.coef(lam)
+    ref_beta, ref_b = lstsq_ridge(X, y, lam)
+    assert np.abs(beta - ref_beta).max() < tol and abs(b - ref_b) < tol
+
+
+def test_factored_cv_equals_dual_cv() -> None:
+    X, y, groups, ps = state_action_design(1)
+    grid = (1e-3, 0.1, 10.0)
+    kw = dict(k=4, groups=groups, state_columns=ps)
+    a = cross_validate(X, y, grid, rng=np.random.default_rng(2), **kw)
+    b = cross_validate(X, y, grid, rng=np.random.default_rng(2), solver="dual", **kw)
+    assert np.allclose(a, b, rtol=1e-8)

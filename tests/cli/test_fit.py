@@ -1,0 +1,114 @@
+"""`relplan fit`: χ table, model files, plot, and clear errors for bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from relplan.cli import app
+from relplan.learn.model import load_model
+
+ROOT = Path(__file__).resolve().parents[2]
+TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
+runner = CliRunner()
+
+
+def invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    d = tmp_path_factory.mktemp("fit")
+    train, test = d / "train.jsonl", d / "test.jsonl"
+    for path, seed in ((train, "1"), (test, "2")):
+        r = invoke("collect", TOOLBOX, "-o", str(path), "-n", "30", "-e", "2", "--seed", seed, "-q")
+        assert r.exit_code == 0, r.output
+    return train, test
+
+
+@pytest.mark.parametrize("kind", ["F", "FF2", "FA", "FF2A"])
+def test_fit_prints_the_chi_table_and_writes_the_model(tmp_path: Path, data, kind: str) -> None:
+    train, test = data
+    base = tmp_path / f"m-{kind}"
+    plot = tmp_path / "chi.png"
+    args = ["fit", str(train), "--features", kind, "--test", str(test), "-o", str(base)]
+    r = invoke(*args, "--plot", str(plot))
+    assert r.exit_code == 0, r.output
+    for word in ("χ_train", "χ_cv", "χ_test", "chosen λ =", "← chosen", "features"):
+        assert word in r.output
+    assert r.output.count("1e-06") == 1 and "100" in r.output
+    meta = json.loads(base.with_suffix(".json").read_text())
+    assert meta["kind"] == kind and meta["training"]["chi_test"] is not None
+    assert load_model(base).kind.value == kind
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_given_lambda_and_custom_grid(tmp_path: Path, data) -> None:
+    train, _ = data
+    r = invoke(
+        "fit",
+        str(train),
+        "-f",
+        "F",
+        "--lambda",
+        "0.5",
+        "--lambdas",
+        "0.1,1",
+        "-o",
+        str(tmp_path / "m"),
+    )
+    assert r.exit_code == 0, r.output
+    assert "chosen λ = 0.5 (by --lambda)" in r.output
+    assert load_model(tmp_path / "m").meta.lam == 0.5
+
+
+def test_bad_input(tmp_path: Path, data) -> None:
+    train, _ = data
+    out = str(tmp_path / "m")
+    cases = [
+        (["fit", str(train), "-f", "FX", "-o", out], "unknown feature kind"),
+        (
+            ["fit", str(train), "-f", "F", "--lambda", "lots", "-o", out],
+            "neither 'auto' nor a number",
+        ),
+        (["fit", str(train), "-f", "F", "--lambda", "-1", "-o", out], ">= 0"),
+        (["fit", str(tmp_path / "none.jsonl"), "-f", "F", "-o", out], "no such dataset file"),
+        (["fit", str(train), "-f", "F", "-o", str(tmp_path / "x" / "m")], "does not exist"),
+        (
+            ["fit", str(train), "-f", "F", "-o", out, "--plot", str(tmp_path / "c.gif")],
+            "figure format",
+        ),
+    ]
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    cases.append((["fit", str(empty), "-f", "F", "-o", out], "empty"))
+    finals = tmp_path / "finals.jsonl"
+    finals.write_text(
+        "".join(line + "\n" for line in train.read_text().splitlines() if '"actions":[]' in line)
+    )
+    cases.append((["fit", str(finals), "-f", "FA", "-o", out], "no state lists any action"))
+    cases.append((["fit", str(finals), "-f", "F", "-o", out], "no state with a rollout"))
+    other = tmp_path / "other.jsonl"
+    other.write_text(
+        train.read_text().replace(
+            json.loads(train.read_text().splitlines()[0])["domain_hash"], "0123abcd"
+        )
+    )
+    cases.append(
+        (
+            ["fit", str(train), "-f", "F", "--test", str(other), "-o", out],
+            "test data come from domain",
+        )
+    )
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(train.read_text().splitlines()[0] + "\n" + '{"v": 1}\n')
+    cases.append((["fit", str(bad), "-f", "F", "-o", out], "bad.jsonl:2: invalid record"))
+    for args, expect in cases:
+        r = invoke(*args)
+        assert r.exit_code != 0, args
+        assert expect in r.output, (args, r.output)
+        assert "Traceback" not in r.output
