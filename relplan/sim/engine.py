@@ -396,6 +396,7 @@ class FastEngine:
         cond = np.empty((self.n_conds, rows.size), dtype=bool)
         dec = np.empty((self.n_decisions, rows.size), dtype=bool)
         active = rows
+        all_rows = rows.size == n  # then a row's position in ``rows`` is its index
         where = None  # positions of ``active`` within ``rows`` (None: all of them)
         rounds = 0
         recent: deque[np.ndarray] = deque(maxlen=8)  # the rules fired in the last rounds
@@ -418,11 +419,15 @@ class FastEngine:
                 looping = np.unique(np.concatenate([*recent, pr]))
                 raise ChainingError([self.world_names[i] for i in looping], self.max_chaining)
             recent.append(pr)
-            u = draws.round(n, R)
+            u = np.asarray(draws.round(n, R))
             pb = active[pi]
             e = self.world_eff0[pr]
             if self.world_thr.shape[1]:
-                e = e + (u[pb, pr][:, None] >= self.world_thr[pr]).sum(1)
+                up = u.reshape(-1)[pb * R + pr]  # flat: 2-d fancy indexing is slow
+                if self.world_thr.shape[1] == 1:
+                    e = e + (up >= self.world_thr[pr, 0])
+                else:
+                    e = e + (up[:, None] >= self.world_thr[pr]).sum(1)
             dels, tdels, sets, starts, durs = self.effects.positions(pb * F, e)
             touched = np.concatenate((dels, sets))
             before_f, before_t = ff[touched], tf[touched]
@@ -437,7 +442,7 @@ class FastEngine:
             mark = np.zeros(n, dtype=bool)
             mark[touched[changed] // F] = True
             active = np.flatnonzero(mark)
-            where = np.searchsorted(rows, active)
+            where = active if all_rows else np.searchsorted(rows, active)
             rounds += 1
         return cond, dec
 
