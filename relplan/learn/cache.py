@@ -2,9 +2,11 @@
 
 ``relplan run FILE --heuristic ridge-F`` with neither ``--model`` nor ``--data`` needs
 training data and a model. They are built once per domain and recipe with the thesis's
-recipe for training data that contain dead ends (section 6.1), scaled down: a few
-exploring mc episodes (random action with probability ``explore``, stopping at the first
-dead end) plus a few greedy ones, then a fit with λ by 5-fold cross validation. Both are
+recipe (section 4.7: states visited by a near-optimal mc planner, about 500 of them), scaled
+to take seconds: greedy mc episodes at 500 rollouts per step, optionally preceded by
+exploring episodes (random action with probability ``explore``, stopping at the first
+dead end: the thesis's "new training data" of section 6.1, off by default -- see
+:class:`Recipe`), then a fit with λ by 5-fold cross validation. Both are
 kept in the cache directory::
 
     $RELPLAN_CACHE  or  $XDG_CACHE_HOME/relplan  or  ~/.cache/relplan
@@ -38,10 +40,15 @@ from relplan.learn.train import fit_model
 class Recipe:
     """How the default training set is collected and fitted."""
 
-    rollouts: int = 300
-    explore_episodes: int = 6
+    rollouts: int = 500
+    # Exploring episodes are off by default: on toolbox their doomed states (two arms
+    # fetching screws, value ≈ -100 against ≈ +85 elsewhere) are a conjunction that the
+    # linear F model cannot express, and they wreck its fit (χ_cv 0.06 -> 0.9) -- see
+    # docs/heuristics.md. Our rollouts stop at dead ends themselves, which is what the
+    # thesis needed the dead-end data for.
+    explore_episodes: int = 0
     explore: float = 0.3
-    greedy_episodes: int = 4
+    greedy_episodes: int = 30
     folds: int = 5
     seed: int = 0
 
@@ -134,9 +141,11 @@ def default_model(
     collected = ""
     if not data.exists():
         n = collect_default_data(task, data, recipe)
+        episodes = f"{recipe.greedy_episodes} greedy"
+        if recipe.explore_episodes:
+            episodes = f"{recipe.explore_episodes} exploring + " + episodes
         collected = (
-            f"collected {n} states ({recipe.explore_episodes} exploring + {recipe.greedy_episodes} "
-            f"greedy mc episodes, {recipe.rollouts} rollouts) and "
+            f"collected {n} states ({episodes} mc episodes, {recipe.rollouts} rollouts) and "
         )
     try:
         ds = read_dataset(data)
