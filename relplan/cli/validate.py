@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 
 import typer
@@ -13,7 +13,7 @@ from relplan.cli.common import print_diagnostics
 from relplan.lang.load import load_file
 
 
-class Format(str, Enum):
+class Format(StrEnum):
     text = "text"
     json = "json"
 
@@ -35,7 +35,9 @@ def validate(
                 {
                     "file": str(path),
                     "valid": result.ok,
-                    "diagnostics": [d.to_json() | {"file": d.span.file} for d in result.diagnostics],
+                    "diagnostics": [
+                        d.to_json() | {"file": d.span.file} for d in result.diagnostics
+                    ],
                 }
             )
             continue
@@ -46,10 +48,10 @@ def validate(
             out.print(
                 f"{path}: ok: domain {d.name}"
                 + (f", problem {d.problem}" if d.problem else "")
-                + f": {len(d.types)} types, {len(d.objects)} objects, {len(d.predicates)} predicates "
+                + f": {len(d.types)} types, {len(d.objects)} objects, "
+                f"{len(d.predicates)} predicates "
                 f"({len(d.activities)} activities), {len(d.decision_rules)} decision rules, "
-                f"{len(d.world_rules)} world rules"
-                + (f", {n_warn} warning(s)" if n_warn else ""),
+                f"{len(d.world_rules)} world rules" + (f", {n_warn} warning(s)" if n_warn else ""),
                 markup=False,
             )
         else:

@@ -14,7 +14,8 @@ Two levels exist:
 
 from __future__ import annotations
 
-from typing import Any, Literal as Lit, Union
+from typing import Any
+from typing import Literal as Lit
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -195,20 +196,20 @@ class DeadEndBlock(Node):
     condition: Condition
 
 
-Item = Union[
-    DomainName,
-    ProblemName,
-    Include,
-    TypesBlock,
-    ObjectsBlock,
-    PredicatesBlock,
-    OptionsBlock,
-    RewardsBlock,
-    RuleItem,
-    StartBlock,
-    GoalBlock,
-    DeadEndBlock,
-]
+Item = (
+    DomainName
+    | ProblemName
+    | Include
+    | TypesBlock
+    | ObjectsBlock
+    | PredicatesBlock
+    | OptionsBlock
+    | RewardsBlock
+    | RuleItem
+    | StartBlock
+    | GoalBlock
+    | DeadEndBlock
+)
 
 
 class RulesFile(Node):

@@ -207,7 +207,7 @@ class _Checker:
                     f"at line {decl.span.line}",
                 )
             )
-        for arg, typ in zip(lit.args, decl.arg_types):
+        for arg, typ in zip(lit.args, decl.arg_types, strict=False):
             self.argument(arg, typ, lit, scope, allow_wildcard, ground=where in GROUND_SECTIONS)
         if lit.duration is not None:
             if allow_duration and not lit.negated and decl.activity:
@@ -274,7 +274,8 @@ class _Checker:
                 self.out.append(
                     error(
                         "RP208",
-                        "the wildcard `ANY` is only allowed in deletes (a `!` literal in an effect)",
+                        "the wildcard `ANY` is only allowed in deletes "
+                        "(a `!` literal in an effect)",
                         lit.span,
                         "name a variable or an object here",
                     )
@@ -319,7 +320,8 @@ class _Checker:
                 self.out.append(
                     error(
                         "RP106",
-                        f"object `{arg}` has type `{obj.type}` but `{lit.predicate}` expects `{typ}`",
+                        f"object `{arg}` has type `{obj.type}` but `{lit.predicate}` "
+                        f"expects `{typ}`",
                         lit.span,
                         "check the argument order, or the object's type",
                     )
@@ -451,8 +453,8 @@ class _Checker:
                 self.out.append(
                     error(
                         "RP109",
-                        f"rule name `{r.name}` is used twice (first at line {seen[r.name].span.line} "
-                        f"of {seen[r.name].span.file})",
+                        f"rule name `{r.name}` is used twice (first at line "
+                        f"{seen[r.name].span.line} of {seen[r.name].span.file})",
                         r.span,
                         "give every rule its own name",
                     )
@@ -584,7 +586,7 @@ class _Checker:
                 self.out.append(
                     error(
                         "RP210",
-                        f"`{s.name}` must be {problem}, got `{v if isinstance(v, str) else A.format_number(v)}`",
+                        f"`{s.name}` must be {problem}, got `{_value_text(v)}`",
                         s.span,
                         f"e.g. `{s.name} = {_example(kind)}`",
                     )
@@ -612,6 +614,10 @@ class _Checker:
         self.activities_terminated()
         self.unused_predicates()
         return self.out
+
+
+def _value_text(v: float | str) -> str:
+    return v if isinstance(v, str) else A.format_number(v)
 
 
 def _article(word: str) -> str:

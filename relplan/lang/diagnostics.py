@@ -9,14 +9,14 @@ full list (errors and warnings) so that a caller can report all of them at once.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from enum import Enum
+from enum import StrEnum
 
 from pydantic import BaseModel, ConfigDict
 
 from relplan.lang.ast import NO_SPAN, Span
 
 
-class Severity(str, Enum):
+class Severity(StrEnum):
     ERROR = "error"
     WARNING = "warning"
 
@@ -62,7 +62,11 @@ def warning(code: str, message: str, span: Span = NO_SPAN, hint: str = "") -> Di
 
 
 def sort_diagnostics(diags: Iterable[Diagnostic]) -> list[Diagnostic]:
-    return sorted(diags, key=lambda d: (d.span.file, d.span.line, d.span.column, d.code))
+    """Errors before warnings (a warning is often a consequence of an error, such as an
+    "unused" predicate whose only use is misspelled), each in source order."""
+    return sorted(
+        diags, key=lambda d: (not d.is_error, d.span.file, d.span.line, d.span.column, d.code)
+    )
 
 
 class RulesError(Exception):

@@ -7,7 +7,8 @@ Given the source text the AST came from (:func:`format_text` does this), it also
 
 * keeps every ``#`` comment: a comment on a line of its own stays in front of the code
   that follows it (with the blank lines around it), a comment after code stays at the
-  end of that code's line, in its column when there is room;
+  end of that code's line, as many spaces after it as in the source (so comments
+  aligned in a column stay aligned);
 * keeps the author's line breaks inside literal sets (``{ (a) (b) }``), which are the
   one place where a long line is a matter of taste.
 
@@ -39,6 +40,7 @@ class Comment:
     column: int
     text: str  # from `#` to the end of the line, trailing spaces removed
     own_line: bool  # nothing but whitespace before it on its line
+    gap: int = 2  # spaces between the code and a trailing comment
     blank_before: bool = False
     blank_after: bool = False
 
@@ -80,6 +82,7 @@ def scan(text: str) -> SourceLayout:
                         column=j + 1,
                         text=ln[j:].rstrip(),
                         own_line=own,
+                        gap=len(ln[:j]) - len(ln[:j].rstrip()) or 2,
                         blank_before=own and i > 0 and blank[i - 1],
                         blank_after=own and i + 1 < len(lines) and blank[i + 1],
                     )
@@ -220,7 +223,8 @@ class _Printer:
         tokens: list[tuple[str, int, int, Pos | None]] = []
         tokens.append(("{", *(2 * [open_pos[0] if open_pos else spans[0].line]), open_pos))
         tokens.extend(
-            (_lit(lit), s.line, s.end_line, (s.line, s.column)) for lit, s in zip(lits, spans)
+            (_lit(lit), s.line, s.end_line, (s.line, s.column))
+            for lit, s in zip(lits, spans, strict=True)
         )
         close_line = close_pos[0] if close_pos else spans[-1].end_line
         tokens.append(("}", close_line, close_line, close_pos))
@@ -403,8 +407,7 @@ def _render(lines: list[_Line]) -> str:
             out.pop()
         text = " " * ln.indent + ln.text
         if ln.comment is not None:
-            gap = ln.comment.column - 1 - len(text)
-            text += (" " * gap if gap >= 1 else "  ") + ln.comment.text
+            text += " " * ln.comment.gap + ln.comment.text
         out.append(text.rstrip())
     while out and out[-1] == "":
         out.pop()

@@ -71,7 +71,8 @@ def read_source(
         return None, [
             error(
                 "RP002",
-                f"`{display}` is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})",
+                f"`{display}` is not UTF-8 text "
+                f"(byte 0x{data[exc.start]:02x} at offset {exc.start})",
                 A.Span(file=display, line=line, column=col, end_line=line, end_column=col + 1),
                 "save the file as UTF-8; rules files are plain text",
             )

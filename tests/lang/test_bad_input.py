@@ -94,7 +94,8 @@ def test_random_bytes(data: bytes) -> None:
 
 
 TOKENS = ["{", "}", "(", ")", "!", "=1.0", "=", "[", "]", ",", ":", "p=[.5 .5]", "ANY",
-          "Terminate", "Rule", "DecisionRule", "X", "#", '"', "include", "\n", "-1", "1e999"]  # fmt: skip
+          "Terminate", "Rule", "DecisionRule", "X", "#", '"', "include", "\n", "-1",
+          "1e999"]  # fmt: skip
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

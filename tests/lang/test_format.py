@@ -72,7 +72,7 @@ goal { (has A T) }
 
 MESSY_FORMATTED = """\
 # header
-domain d     # the name
+domain d   # the name
 
 types { agent, tool }
 
