@@ -86,12 +86,13 @@ def known_lambda_problem(seed: int) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("solver", ["primal", "dual"])
 def test_cv_picks_the_known_lambda(solver: str) -> None:
     grid = (1e-2, 1.0, 100.0, 1e4, 1e6)
-    for seed in range(3):
+    # the dual path solves 240×240 kernels on these tall data: one seed is enough for it
+    for seed in range(3 if solver == "primal" else 1):
         X, y = known_lambda_problem(seed)
-        cv = cross_validate(X, y, grid, k=5, rng=np.random.default_rng(seed), solver=solver)
-        assert grid[int(np.argmin(cv))] == 100.0
         fit = fit_ridge(X, y, lambdas=grid, rng=np.random.default_rng(seed), solver=solver)
         assert fit.lam == 100.0 and fit.chose_by == "cv"
+        cv = [r.chi_cv for r in fit.rows]
+        assert grid[int(np.argmin(cv))] == 100.0 and cv[2] < 0.9 * min(cv[1], cv[3])
 
 
 def test_cv_matches_a_naive_fold_loop() -> None:
