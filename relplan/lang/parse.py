@@ -7,8 +7,11 @@ plain words (what was expected, what was found) inside a :class:`RulesError`.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
 import re
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -63,7 +66,9 @@ def _span(meta_or_token: object, file: str) -> A.Span:
     m = meta_or_token
     if getattr(m, "empty", False):
         return A.Span(file=file)
-    return A.Span(
+    # model_construct: the values are ints from Lark; validating a span per token
+    # would be a third of the parse time of a large file.
+    return A.Span.model_construct(
         file=file,
         line=getattr(m, "line", 0) or 0,
         column=getattr(m, "column", 0) or 0,
@@ -242,7 +247,8 @@ class _ToAst(Transformer):
                 head, args = A.TERMINATE, ()
             else:
                 head, args = args[0], args[1:]
-        return A.Literal(
+        # The most numerous node, built from already-typed values: skip validation.
+        return A.Literal.model_construct(
             span=self._s(meta),
             predicate=head,
             args=args,
@@ -450,6 +456,20 @@ def _parse_tree(text: str, file: str) -> Tree:
     raise RulesError(diagnostics)
 
 
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while a tree is built: parsing allocates
+    millions of small acyclic objects, and the collector's full passes over the growing
+    heap made large files parse in superlinear time (17x per 10x rules instead of 8x)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
     """Parse one file's text into a :class:`RulesFile` (syntax only; includes unresolved).
 
@@ -481,9 +501,10 @@ def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
                 )
             ]
         )
-    tree = _parse_tree(text, file)
-    transformer = _ToAst(file)
-    result = transformer.transform(tree)
+    with _gc_paused():
+        tree = _parse_tree(text, file)
+        transformer = _ToAst(file)
+        result = transformer.transform(tree)
     if transformer.problems:
         raise RulesError(transformer.problems)
     assert isinstance(result, A.RulesFile)
