@@ -121,46 +121,49 @@ class ConjunctionMatrix:
 
 
 class _EffectTable:
-    """Every outcome of every rule as padded flat index lists (one row per effect)."""
+    """Every outcome of every rule as padded index lists, one row per effect.
+
+    The four lists (deletes, timer deletes, adds and starts, timer starts) sit side by side
+    in one matrix so that picking the rows of many effects costs two ``np.take`` calls."""
 
     def __init__(self, effects: Sequence[Effect], timer_facts: set[int]):
-        def pad(lists: list[list[int]], fill_dtype=np.int64) -> tuple[np.ndarray, np.ndarray]:
-            width = max((len(x) for x in lists), default=0)
-            idx = np.zeros((len(lists), width), dtype=fill_dtype)
-            ok = np.zeros((len(lists), width), dtype=bool)
-            for i, x in enumerate(lists):
-                idx[i, : len(x)] = x
-                ok[i, : len(x)] = True
-            return idx, ok
-
         dels = [sorted(set(e.deletes)) for e in effects]
-        self.del_idx, self.del_ok = pad(dels)
-        # Deleting a running activity also drops its timer; only timer-capable facts need it.
-        self.tdel_idx, self.tdel_ok = pad([[f for f in d if f in timer_facts] for d in dels])
-        self.set_idx, self.set_ok = pad(
-            [sorted(set(e.adds) | {f for f, _ in e.starts}) for e in effects]
-        )
-        self.st_idx, self.st_ok = pad([[f for f, _ in e.starts] for e in effects])
-        width = self.st_idx.shape[1]
-        self.st_dur = np.zeros((len(effects), width), dtype=np.float64)
+        lists = [
+            dels,
+            # Deleting a running activity also drops its timer (only timer facts need it).
+            [[f for f in d if f in timer_facts] for d in dels],
+            [sorted(set(e.adds) | {f for f, _ in e.starts}) for e in effects],
+            [[f for f, _ in e.starts] for e in effects],
+        ]
+        widths = [max((len(x) for x in kind), default=0) for kind in lists]
+        bounds = np.cumsum([0, *widths])
+        self.segments = [
+            slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
+        ]
+        self.idx = np.zeros((len(effects), int(bounds[-1])), dtype=np.int64)
+        self.ok = np.zeros((len(effects), int(bounds[-1])), dtype=bool)
+        for seg, kind in zip(self.segments, lists, strict=True):
+            for i, x in enumerate(kind):
+                self.idx[i, seg.start : seg.start + len(x)] = x
+                self.ok[i, seg.start : seg.start + len(x)] = True
+        self.st_dur = np.zeros((len(effects), widths[3]), dtype=np.float64)
         for i, e in enumerate(effects):
             for j, (_, d) in enumerate(e.starts):
                 self.st_dur[i, j] = d
 
     def positions(self, base: np.ndarray, e: np.ndarray):
-        """Flat positions touched by effects ``e`` applied to rows starting at ``base``."""
-        b = base[:, None]
-
-        def pick(idx: np.ndarray, ok: np.ndarray) -> np.ndarray:
-            return (b + np.take(idx, e, axis=0))[np.take(ok, e, axis=0)]
-
-        ok = np.take(self.st_ok, e, axis=0)
+        """Flat positions touched by effects ``e`` applied to rows starting at ``base``:
+        (deletes, timer deletes, adds and starts, timer starts, their durations)."""
+        idx = np.take(self.idx, e, axis=0) + base[:, None]
+        ok = np.take(self.ok, e, axis=0)
+        d, t, a, st = self.segments
+        st_ok = ok[:, st]
         return (
-            pick(self.del_idx, self.del_ok),
-            pick(self.tdel_idx, self.tdel_ok),
-            pick(self.set_idx, self.set_ok),
-            (b + np.take(self.st_idx, e, axis=0))[ok],
-            np.take(self.st_dur, e, axis=0)[ok],
+            idx[:, d][ok[:, d]],
+            idx[:, t][ok[:, t]],
+            idx[:, a][ok[:, a]],
+            idx[:, st][st_ok],
+            np.take(self.st_dur, e, axis=0)[st_ok],
         )
 
 
