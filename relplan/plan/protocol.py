@@ -92,11 +92,11 @@ def make_simulator_for(task: GroundTask, engine: str = "auto") -> Simulator:
 def uniform_choice(applicable: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """One uniformly random applicable decision per row (one draw per row); 0 for rows with
     none (done rows, which the simulator leaves unchanged anyway)."""
-    counts = applicable.sum(axis=1)
-    k = np.floor(rng.random(applicable.shape[0]) * counts).astype(np.int64)
-    csum = np.cumsum(applicable, axis=1)
-    # the (k+1)-th True column: the first column whose running count exceeds k
-    choice = np.argmax(csum > k[:, None], axis=1)
+    counts = applicable.sum(axis=1, dtype=np.int32)
+    k = (rng.random(applicable.shape[0]) * counts).astype(np.int32)
+    csum = applicable.cumsum(axis=1, dtype=np.int32)
+    # the (k+1)-th True column = how many columns have at most k Trues up to them
+    choice = (csum <= k[:, None]).sum(axis=1, dtype=np.int32).astype(np.int64)
     return np.where(counts > 0, choice, 0)
 
 
