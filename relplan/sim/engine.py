@@ -6,23 +6,26 @@ rows of a :class:`~relplan.sim.batch.BatchState` with numpy. It consumes random 
 exactly the reference's order, so both engines driven by the same draws produce the same
 states, rewards and end flags (``tests/sim/test_agreement.py``).
 
-Representation, chosen by measurement (``benchmarks/bench_engine.py``; figures in
-docs/semantics.md):
+Representation, chosen by measurement (``benchmarks/bench_engine.py``; figures and the
+reasoning in docs/semantics.md):
 
-* **Applicability** of the decisions, the world rules and every ground condition (goal,
-  dead ends, reward terms) is one product ``facts @ W == target``, where ``W[f, c]`` is +1
-  for a positive literal, -1 for a negative one: the sum reaches the number of positive
-  literals exactly when every positive fact is present and no negative one is. A small
-  matrix is multiplied densely (float32 BLAS); a large one is a scipy CSR matrix, so the
-  cost grows with the number of literals, not with facts x rules. Bitsets packed into
-  uint64 words were measured too: the broadcast ``(B, rules, words)`` AND/compare costs
-  ~10x the BLAS product at toolbox size and grows with facts x rules, so they lost.
+* **Conjunctions** (decision and world-rule preconditions, goal, dead ends, reward terms)
+  are one product ``W x facts == target`` with ``W[c, f]`` = +1 for a positive literal and
+  -1 for a negative one: the sum reaches the number of positive literals exactly when every
+  positive fact is present and no negative one is. ``W`` is an int8 CSR matrix, the bool
+  facts are read as int8, and scipy's CSR kernel is called directly: no BLAS, and the cost
+  grows with the number of literals, not with facts x rules. A dense float32 BLAS product
+  (``dense=True``) is no faster at toolbox size, slower beyond it, and erratic with
+  multi-threaded OpenBLAS on a shared machine; uint64 bitsets (broadcast AND/compare over
+  ``(B, rules, words)``) cost ~10x more.
+* **One product per chaining round** gives the firing world rules, the conditions and the
+  decisions' applicability of that round's rows; rows the round leaves unchanged are final,
+  so the end checks need no extra pass and ``applicable()`` after ``step()`` is served from
+  it (only while the batch's facts and done flags are unchanged: they are compared).
 * **Effects** are padded index lists (deletes, timer deletes, adds/starts, timer starts)
-  applied with flat fancy indexing: the work per step is proportional to the number of
-  literals touched, not to the number of facts.
-* **Chaining** works on the (row, rule) pairs that fire, so a round in which only a few
-  rows fire costs little; the conditions are evaluated in the same product as the world
-  rules, so the end checks need no extra pass.
+  applied with flat fancy indexing: the work is proportional to the literals touched.
+* **Chaining** works on the (row, rule) pairs that fire and detects change on the touched
+  positions only; **WAIT** works on the running timers only.
 """
 
 from __future__ import annotations
