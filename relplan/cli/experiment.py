@@ -47,13 +47,24 @@ def _num(v: Any, digits: int = 3) -> str:
 
 def _summary_table(title: str, summary: list[dict[str, Any]]) -> Table:
     t = Table(title=title, title_justify="left")
-    for col in ("planner", "N", "runs", "success", "dead ends", "steps", "return", "ms/dec"):
+    for col in (
+        "planner",
+        "N",
+        "runs",
+        "success",
+        "dead ends",
+        "steps",
+        "return",
+        "ms/dec",
+        "CPU ms/dec",
+    ):
         t.add_column(col, justify="left" if col == "planner" else "right")
     for r in summary:
         steps = "–"
         if r["mean_steps"] is not None:
             steps = f"{r['mean_steps']:.1f} ± {r['sd_steps']:.1f}"
         spd = r["seconds_per_decision"]
+        cpd = r["cpu_seconds_per_decision"]
         t.add_row(
             r["planner"],
             str(r["rollouts"]),
@@ -63,6 +74,7 @@ def _summary_table(title: str, summary: list[dict[str, Any]]) -> Table:
             steps,
             _num(r["mean_return"], 1),
             _num(None if spd is None else 1000 * spd, 2),
+            _num(None if cpd is None else 1000 * cpd, 2),
         )
     return t
 
@@ -168,7 +180,8 @@ def experiment(
             out.print(_summary_table(f"{cfg.name}: planning runs, {variant}", rows))
         timing = result.result.timing
         parts = ", ".join(
-            f"{k} {v.seconds:.1f} s ({v.computed} computed, {v.reused} reused)"
+            f"{k} {v.seconds:.1f} s ({v.computed} computed, {v.reused} reused, "
+            f"{v.cpu_seconds:.1f} CPU s)"
             for k, v in timing.items()
             if k != "total"
         )

@@ -59,7 +59,13 @@ def run_experiment(
         runner = Runner(cfg, out_dir, ex, slots=slots, progress=progress, log=log)
         result = runner.run()
         result.executor = where
-    result.timing["total"] = StageTiming(seconds=time.perf_counter() - t0)
+    stages = list(result.timing.values())
+    result.timing["total"] = StageTiming(
+        seconds=time.perf_counter() - t0,
+        computed=sum(s.computed for s in stages),
+        reused=sum(s.reused for s in stages),
+        cpu_seconds=sum(s.cpu_seconds for s in stages),
+    )
     summary = write_outputs(cfg, result)
     paths = draw_figures(cfg, summary, result.fits, out_dir / "figures") if figures else []
     return ExperimentOutput(cfg, result, summary, paths)

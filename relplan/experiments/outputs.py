@@ -38,6 +38,7 @@ RUN_COLUMNS = (
     "return_",
     "seconds",
     "seconds_per_decision",
+    "cpu_seconds",
     "sim_time",
 )
 SUMMARY_COLUMNS = (
@@ -55,6 +56,7 @@ SUMMARY_COLUMNS = (
     "sd_steps",
     "mean_return",
     "seconds_per_decision",
+    "cpu_seconds_per_decision",
     "seconds_per_run",
 )
 
@@ -102,6 +104,7 @@ def summarise(config: ExperimentConfig, runs: Sequence[dict[str, Any]]) -> list[
                 steps = [float(r["steps"]) for r in succ]
                 decisions = sum(int(r["steps"]) for r in rows)
                 seconds = sum(float(r["seconds"]) for r in rows)
+                cpu = sum(float(r.get("cpu_seconds", 0.0)) for r in rows)
                 out.append(
                     {
                         "planner": pname,
@@ -118,6 +121,7 @@ def summarise(config: ExperimentConfig, runs: Sequence[dict[str, Any]]) -> list[
                         "sd_steps": _sd(steps),
                         "mean_return": _mean([float(r["return_"]) for r in rows]),
                         "seconds_per_decision": seconds / decisions if decisions else None,
+                        "cpu_seconds_per_decision": cpu / decisions if decisions else None,
                         "seconds_per_run": seconds / k,
                     }
                 )
@@ -209,6 +213,7 @@ SUMMARY_MD_COLUMNS = (
     "sd_steps",
     "mean_return",
     "seconds_per_decision",
+    "cpu_seconds_per_decision",
 )
 
 
@@ -275,11 +280,8 @@ def write_outputs(config: ExperimentConfig, result: ExperimentResult) -> list[di
     md += [
         "\n## Wall time of this invocation\n\n",
         markdown_table(
-            [
-                {"stage": k, "seconds": v.seconds, "computed": v.computed, "reused": v.reused}
-                for k, v in result.timing.items()
-            ],
-            ("stage", "seconds", "computed", "reused"),
+            [{"stage": k} | vars(v) for k, v in result.timing.items()],
+            ("stage", "seconds", "cpu_seconds", "computed", "reused"),
         ),
     ]
     atomic_write_text(out / "summary.md", "".join(md))

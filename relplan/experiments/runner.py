@@ -79,9 +79,10 @@ class ExperimentError(Exception):
 
 @dataclass
 class StageTiming:
-    seconds: float = 0.0
+    seconds: float = 0.0  # wall clock of this invocation
     computed: int = 0
     reused: int = 0
+    cpu_seconds: float = 0.0  # CPU time of the tasks computed in this invocation
 
 
 @dataclass
@@ -101,11 +102,11 @@ def _run_tasks(
     store: ResultStore,
     progress: Progress,
     slots: int,
-) -> int:
+    timing: StageTiming,
+) -> None:
     """Submit ``tasks`` (a bounded number at a time), append each result as it comes."""
     pending: dict[Future[dict[str, Any]], str] = {}
     it: Iterator[Any] = iter(tasks)
-    done = 0
     limit = max(2, slots * _IN_FLIGHT)
     exhausted = False
     try:
@@ -118,7 +119,7 @@ def _run_tasks(
                     break
                 pending[executor.submit(fn, t)] = t.key
             if not pending:
-                return done
+                return
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
                 key = pending.pop(f)
@@ -132,7 +133,8 @@ def _run_tasks(
                         "this is likely a bug or a domain problem; rerun resumes after a fix",
                     ) from exc
                 store.append(row)
-                done += 1
+                timing.computed += 1
+                timing.cpu_seconds += float(row.get("cpu_seconds", 0.0))
                 progress.advance()
     finally:
         for f in pending:
@@ -258,8 +260,8 @@ class Runner:
                 if not wave:
                     break
                 self.progress.stage("collecting data", len(wave), 0)
-                timing.computed += _run_tasks(
-                    self.executor, run_episode_task, wave, store, self.progress, self.slots
+                _run_tasks(
+                    self.executor, run_episode_task, wave, store, self.progress, self.slots, timing
                 )
         finally:
             store.close()
@@ -384,8 +386,8 @@ class Runner:
         try:
             if tasks:
                 self.progress.stage("fitting", len(tasks), 0)
-                timing.computed = _run_tasks(
-                    self.executor, run_fit_task, tasks, store, self.progress, self.slots
+                _run_tasks(
+                    self.executor, run_fit_task, tasks, store, self.progress, self.slots, timing
                 )
         finally:
             store.close()
@@ -467,8 +469,8 @@ class Runner:
         try:
             if missing:
                 self.progress.stage("planning", missing, 0)
-                timing.computed = _run_tasks(
-                    self.executor, run_plan_task, todo(), store, self.progress, self.slots
+                _run_tasks(
+                    self.executor, run_plan_task, todo(), store, self.progress, self.slots, timing
                 )
         finally:
             store.close()

@@ -94,6 +94,7 @@ class PlanTask:
 
 
 def run_episode_task(t: EpisodeTask) -> dict[str, Any]:
+    cpu = time.process_time()
     task = library.grounded(t.domain_path, t.domain_hash)
     start = time.perf_counter()
     out = library.collect_episode(
@@ -119,11 +120,13 @@ def run_episode_task(t: EpisodeTask) -> dict[str, Any]:
         "dead_end": out.dead_end,
         "steps": out.steps,
         "seconds": seconds,
+        "cpu_seconds": time.process_time() - cpu,
         "records": out.records,
     }
 
 
 def run_fit_task(t: FitTask) -> dict[str, Any]:
+    cpu = time.process_time()
     start = time.perf_counter()
     out = library.fit_with_chi(
         train_jsonl=t.train_jsonl,
@@ -145,11 +148,15 @@ def run_fit_task(t: FitTask) -> dict[str, Any]:
         "n_features": out.n_features,
         "n_rows": out.n_rows,
         "seconds": seconds,
+        "cpu_seconds": time.process_time() - cpu,
         "model_files": {suffix: b64(data) for suffix, data in out.model_files.items()},
     }
 
 
 def run_plan_task(t: PlanTask) -> dict[str, Any]:
+    # CPU time is what the run costs on an idle machine; the wall-clock `seconds` of the
+    # planner also count the time other processes had the core
+    cpu = time.process_time()
     task = library.grounded(t.domain_path, t.domain_hash)
     model_path: Path | None = None
     if t.model_files:
@@ -176,4 +183,5 @@ def run_plan_task(t: PlanTask) -> dict[str, Any]:
         "run": t.run,
         "seed": t.seed,
         **asdict(result),
+        "cpu_seconds": time.process_time() - cpu,
     }

@@ -26,7 +26,7 @@ def test_smoke_serial_then_resume(tmp_path: Path) -> None:
     n = len((out / "runs.jsonl").read_text().splitlines())
     res = runner.invoke(app, ["experiment", str(SMOKE), "-o", str(out), "--jobs", "1"])
     assert res.exit_code == 0, res.output
-    assert f"0 computed, {n} reused" in res.output
+    assert f"(0 computed, {n} reused" in res.output
     timing = json.loads((out / "timing.json").read_text())
     assert timing["planning"]["computed"] == 0
 

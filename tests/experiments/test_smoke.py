@@ -12,7 +12,7 @@ from relplan.experiments import load_config, run_experiment
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "experiments" / "smoke.toml"
-TIMING = {"seconds", "seconds_per_decision"}
+TIMING = {"seconds", "seconds_per_decision", "cpu_seconds"}
 
 
 def _numbers(out: Path) -> dict[str, dict]:
@@ -28,7 +28,7 @@ def _fits(out: Path) -> dict[str, dict]:
     rows = {}
     for line in (out / "fits.jsonl").read_text().splitlines():
         row = json.loads(line)
-        rows[row["key"]] = {k: v for k, v in row.items() if k != "seconds"}
+        rows[row["key"]] = {k: v for k, v in row.items() if k not in TIMING}
     return rows
 
 
