@@ -108,9 +108,9 @@ def _check(agents: int, objects: int) -> None:
 
 
 def default_horizon(agents: int, objects: int) -> int:
-    """100 decisions for the thesis's instance, more for more long parts (each takes about
-    seven decisions to fix when everything goes right)."""
-    return max(100, 50 * (objects - 1))
+    """100 decisions for up to four long parts, then 30 per long part (fixing one takes
+    about seven decisions when everything goes right, more when grasps fail)."""
+    return max(100, 30 * (objects - 1))
 
 
 def domain_text() -> str:

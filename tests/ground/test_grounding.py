@@ -67,7 +67,7 @@ def test_family_sizes_and_goal() -> None:
     assert [task.facts[f] for f in task.goal.pos] == [
         f"(fixed Handle Long{i})" for i in range(1, 5)
     ]
-    assert task.options.horizon == default_horizon(4, 5) == 200
+    assert task.options.horizon == default_horizon(4, 5) == 120
     with pytest.raises(ValueError, match="at least 3 agents"):
         problem_text(2, 3)
 
