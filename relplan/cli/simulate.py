@@ -11,6 +11,7 @@ import typer
 from relplan.cli.app import app, err, fail, out
 from relplan.cli.common import ground_or_exit
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask
+from relplan.lang.ast import NO_SPAN
 from relplan.lang.diagnostics import error, render
 from relplan.lang.load import load_file
 from relplan.sim import SIMULATORS, make_simulator
@@ -102,7 +103,7 @@ def _chaining_diagnostic(file: Path, task: GroundTask, exc: ChainingError) -> No
     """RP302 at the first looping world rule, naming all of them."""
     names = sorted(set(exc.rules))
     rule_names = {n.split()[0] for n in names}
-    span = None
+    span = NO_SPAN
     result = load_file(file)
     if result.domain is not None:
         for r in result.domain.world_rules:
@@ -114,7 +115,7 @@ def _chaining_diagnostic(file: Path, task: GroundTask, exc: ChainingError) -> No
         "RP302",
         f"forward chaining did not reach a fixpoint within max_chaining = "
         f"{task.options.max_chaining} rounds; these world rules keep changing the state: {shown}",
-        *((span,) if span is not None else ()),
+        span,
         hint="make the rules' effects undo their own preconditions (e.g. delete the trigger "
         "fact), or raise `max_chaining` in the options block",
     )
