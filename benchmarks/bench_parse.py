@@ -11,6 +11,7 @@ stay at or below 12x (linear with some slack); the script exits 1 when it does n
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
@@ -86,7 +87,7 @@ def main() -> int:
         if previous is not None:
             factor = n / previous[0]
             # Growth normalised to a 10x step in size.
-            g = (secs / previous[1]) ** (1 / max(1e-9, __import__("math").log10(factor)))
+            g = (secs / previous[1]) ** (1 / max(1e-9, math.log10(factor)))
             growth = f"{g:.2f}"
             # Below ~100 rules fixed costs dominate and the ratio says little.
             if previous[0] >= 100 and g > MAX_GROWTH:
