@@ -253,6 +253,11 @@ def make_exact_heuristic(name: str, request: HeuristicRequest) -> Heuristic:
         except HeuristicError:
             raise
         except Exception as exc:  # the solver's own errors say what went wrong
-            hint = getattr(exc, "hint", None) or "the exact heuristic only fits small domains"
+            from relplan.sim.reference import ChainingError
+
+            if isinstance(exc, ChainingError):
+                hint = "the domain's world rules loop: fix them (relplan simulate --trace shows it)"
+            else:
+                hint = getattr(exc, "hint", None) or "the exact heuristic only fits small domains"
             raise HeuristicError(f"the exact solver failed: {exc}", hint) from exc
     return ExactHeuristic(request.task, _SOLUTIONS[key], name)

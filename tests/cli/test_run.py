@@ -109,3 +109,32 @@ def test_missing_domain_file() -> None:
     result = runner.invoke(app, ["run", "/nonexistent/x.rules"])
     assert result.exit_code == 1
     assert "does not exist" in result.output
+
+
+LOOP = """
+domain loop
+types { item }
+objects { A : item }
+predicates { (on item) (go item) }
+options { wait = on horizon = 5 }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule start { X: item { (go X)! } { (go X) } }
+Rule { X: item { (go X) (on X)! } { (on X) } }
+Rule { X: item { (go X) (on X) } { (on X)! } }
+start { }
+goal { (on A) (go A)! }
+"""
+
+
+def test_chaining_loop_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "loop.rules"
+    path.write_text(LOOP)
+    result = runner.invoke(app, ["run", str(path), "--rollouts", "3", "--episodes", "1"])
+    assert result.exit_code == 1
+    assert "forward chaining did not reach a fixpoint" in result.output
+    assert "Traceback" not in result.output
+
+
+def test_explore_runs_random_actions() -> None:
+    report = _json([TOOLBOX, "--rollouts", "5", "--episodes", "1", "--explore", "1.0", "--trace"])
+    assert all(step["explored"] for step in report["episodes"][0]["trace"])
