@@ -157,8 +157,8 @@ class _EffectTable:
     def positions(self, base: np.ndarray, e: np.ndarray):
         """Flat positions touched by effects ``e`` applied to rows starting at ``base``:
         (deletes, timer deletes, adds and starts, timer starts, their durations)."""
-        idx = np.take(self.idx, e, axis=0) + base[:, None]
-        ok = np.take(self.ok, e, axis=0)
+        idx = self.idx.take(e, axis=0) + base[:, None]
+        ok = self.ok.take(e, axis=0)
         d, t, a, st = self.segments
         st_ok = ok[:, st]
         return (
@@ -166,7 +166,7 @@ class _EffectTable:
             idx[:, t][ok[:, t]],
             idx[:, a][ok[:, a]],
             idx[:, st][st_ok],
-            np.take(self.st_dur, e, axis=0)[st_ok],
+            self.st_dur.take(e, axis=0)[st_ok],
         )
 
 
@@ -288,7 +288,7 @@ class FastEngine:
         if not done.any():
             return self.decision_matrix(bs.facts)
         out = np.zeros((len(bs), self.n_decisions), dtype=bool)
-        rows = np.flatnonzero(~done)
+        rows = (~done).nonzero()[0]
         if rows.size:
             out[rows] = self.decision_matrix.holds(bs.facts[rows]).T
         return out
@@ -300,7 +300,7 @@ class FastEngine:
         n = len(bs)
         u_dec = draws.decision(n)
         rewards = np.zeros(n)
-        rows = np.flatnonzero(~bs.done)
+        rows = (~bs.done).nonzero()[0]
         if rows.size == 0:
             return rewards
         _ensure_contiguous(bs)
@@ -372,8 +372,9 @@ class FastEngine:
         cols = self.timer_cols
         w = np.full(rows.size, np.inf)
         if cols.size:
-            # np.take of whole rows, then the timer columns: ~5x faster than 2-d fancy indexing
-            ri, ci = np.divmod(np.flatnonzero(np.take(facts, rows, axis=0)[:, cols]), cols.size)
+            # take whole rows, then the timer columns: ~5x faster than 2-d fancy indexing
+            hit = facts.take(rows, axis=0)[:, cols].ravel().nonzero()[0]
+            ri, ci = np.divmod(hit, cols.size)
             flat = rows[ri] * self.n_facts + cols[ci]
             t = tf[flat]
             run = t > 0
@@ -407,16 +408,14 @@ class FastEngine:
         rounds = 0
         recent: deque[np.ndarray] = deque(maxlen=8)  # the rules fired in the last rounds
         while active.size:
-            sat = self.round_matrix.holds(
-                facts if active.size == n else np.take(facts, active, axis=0)
-            )
+            sat = self.round_matrix.holds(facts if active.size == n else facts.take(active, axis=0))
             if where is None:  # the first round covers all rows: keep views, no copies
                 cond = sat[self._cond_rows]
                 dec = sat[self._dec_rows]
             else:
                 cond[:, where] = sat[self._cond_rows]
                 dec[:, where] = sat[self._dec_rows]
-            firing = np.flatnonzero(sat[:R]) if R else np.empty(0, np.int64)
+            firing = sat[:R].ravel().nonzero()[0] if R else np.empty(0, np.int64)
             if firing.size == 0:
                 break
             pr, pi = np.divmod(firing, active.size)
@@ -447,7 +446,7 @@ class FastEngine:
             changed = (ff[touched] != before_f) | (tf[touched] != before_t)
             mark = np.zeros(n, dtype=bool)
             mark[touched[changed] // F] = True
-            active = np.flatnonzero(mark)
+            active = mark.nonzero()[0]
             where = active if all_rows else np.searchsorted(rows, active)
             rounds += 1
         return cond, dec

@@ -23,7 +23,7 @@ def random_decisions(applicable: np.ndarray, rng: np.random.Generator) -> np.nda
     Rows with no applicable decision (done rows) get 0. Draws one uniform per row."""
     b, d = applicable.shape
     u = rng.random(b)
-    flat = np.flatnonzero(applicable)  # row-major: each row's choices, in index order
+    flat = applicable.ravel().nonzero()[0]  # row-major: each row's choices, in index order
     if flat.size == 0:
         return np.zeros(b, dtype=np.int64)
     counts = np.bincount(flat // d, minlength=b)
@@ -133,7 +133,7 @@ def _batch(
         ret += np.where(live, weight * rewards, 0.0)
         weight = np.where(live, weight * gamma, weight)
         if before is not None:
-            for b in np.flatnonzero(live):
+            for b in live.ravel().nonzero()[0]:
                 added = np.flatnonzero(bs.facts[b] & ~before[b])
                 removed = np.flatnonzero(before[b] & ~bs.facts[b])
                 traces[b].append(
