@@ -131,7 +131,8 @@ def bar_figure(
         "rollouts stop at dead ends" if spec.rollout_dead_ends else "rollouts ignore dead ends"
     )
     ax.set_title(spec.title or f"{config.name}: {spec.kind} ({variant})", fontsize=10)
-    ax.legend(fontsize=8, loc="lower right" if spec.kind == "success" else "upper right")
+    # below the axes: inside, the legend would hide bars
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, frameon=False)
     ax.grid(axis="y", alpha=0.3)
     return _save(fig, out_dir, spec.name)
 
