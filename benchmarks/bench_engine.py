@@ -6,18 +6,22 @@
 
 Decision steps per second on domains/toolbox-horizon.rules (episodes run to the goal or
 the 100-decision horizon): the fast engine at batch 1, 64 and 1024 and the reference
-interpreter, all in one run, so the ratios compare like with like on a noisy shared
-machine. A decision step is one row taking one decision; the time includes the random
-policy (applicable(), a uniform choice) and step(). Throughput is reported per wall
-second and per CPU second of this process (the latter is steadier when other processes
-compete for the cores). BLAS is pinned to one thread before numpy loads: the targets are
-for one core (the default engine does not call BLAS; the dense variant does).
+interpreter, both through the batch protocol (ReferenceBatch, as a planner would drive
+it) and as a bare loop over reference.step, all in one run, so that the ratios compare
+like with like on a noisy shared machine. A decision step is one row taking one
+decision; the time includes the random policy (applicable(), a uniform choice) and
+step(). Throughput is reported per wall second and per CPU second of this process (the
+latter is steadier when other processes compete for the cores). BLAS is pinned to one
+thread before numpy loads: the targets are for one core (the default engine does not
+call BLAS; the dense variant does).
 
 Also measured: the applicability kernels the engine could use (sparse int8 CSR product,
 dense float32 BLAS product, uint64 bitsets), the dense-product engine variant, and the
 peak memory of each configuration (tracemalloc, a separate short pass).
 
-Targets (issue 3): >= 1,000,000 steps/s at batch 1024, and >= 50x the reference.
+Targets (issue 3): >= 1,000,000 steps/s at batch 1024, and >= 50x the reference. The
+ratio is reported against both reference figures: the batch protocol carries per-row
+conversions that the bare loop does not.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ import numpy as np  # noqa: E402
 
 from relplan.ground import GroundTask, ground  # noqa: E402
 from relplan.lang.load import load_file  # noqa: E402
+from relplan.sim import reference as R  # noqa: E402
 from relplan.sim.batch import ReferenceBatch, Simulator  # noqa: E402
 from relplan.sim.engine import ConjunctionMatrix, FastEngine  # noqa: E402
 from relplan.sim.episodes import random_decisions  # noqa: E402
@@ -58,6 +63,31 @@ def rollouts(sim: Simulator, batch: int, min_steps: int, seed: int = 0) -> dict[
             live = int((~bs.done).sum())
             sim.step(bs, random_decisions(sim.applicable(bs), rng), rng)
             steps += live
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {
+        "steps": steps,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "steps_per_s": steps / wall,
+        "steps_per_cpu_s": steps / max(cpu, 1e-9),
+    }
+
+
+def direct_reference(task: GroundTask, min_steps: int, seed: int = 0) -> dict[str, float]:
+    """The reference interpreter without the batch protocol: a loop over reference.step on
+    State objects, the random policy drawn from the same generator."""
+    rng = np.random.default_rng(seed)
+    draws = R.RngDraws(rng)
+    steps = 0
+    wall, cpu = time.perf_counter(), time.process_time()
+    while steps < min_steps:
+        state = R.reset(task, draws)
+        done = False
+        while not done:
+            app = R.applicable(task, state)
+            result = R.step(task, state, app[int(rng.random() * len(app))], draws)
+            state, done = result.state, result.done
+            steps += 1
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return {
         "steps": steps,
@@ -155,6 +185,13 @@ def main() -> int:
         r = rollouts(sim, batch, steps)
         r |= {"engine": name, "batch": batch, "peak_mib": peak_memory(sim, batch)}
         rows.append(r)
+    direct = direct_reference(task, int(40_000 * scale))
+    tracemalloc.start()
+    direct_reference(task, 500)
+    bare_peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    direct |= {"engine": "reference, bare", "batch": 1, "peak_mib": bare_peak}
+    rows.insert(1, direct)
     ref = rows[0]
     print()
     print(
@@ -185,7 +222,13 @@ def main() -> int:
     )
     print(
         f"target >= {TARGET_RATIO:.0f}x reference: {best['ratio']:.0f}x wall, "
-        f"{best['ratio_cpu']:.0f}x CPU -> {'met' if ok_ratio else 'NOT met'}"
+        f"{best['ratio_cpu']:.0f}x CPU -> {'met' if ok_ratio else 'NOT met'} "
+        "(against ReferenceBatch, the protocol the engine replaces)"
+    )
+    d_ratio = best["steps_per_cpu_s"] / direct["steps_per_cpu_s"]
+    print(
+        f"against the bare reference loop (no batch protocol): {d_ratio:.0f}x CPU "
+        f"-> {'met' if d_ratio >= TARGET_RATIO else 'NOT met'}"
     )
     if args.json:
         tmp = args.json.with_suffix(args.json.suffix + ".tmp")
