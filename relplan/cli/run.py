@@ -117,9 +117,13 @@ def run(
         raise fail(f"--episodes must be at least 1 (got {episodes})")
     if rollouts < 1 and planner is not PlannerName.random:
         raise fail(f"--rollouts must be at least 1 (got {rollouts})")
-    for flag, path in (("--model", model), ("--data", data)):
-        if path is not None and not path.exists():
-            raise fail(f"{flag} {path}: no such file", "check the path")
+    if data is not None and not data.exists():
+        raise fail(f"--data {data}: no such file", "check the path")
+    if model is not None and not _model_exists(model):
+        raise fail(
+            f"--model {model}: no such model",
+            "give the path `relplan fit -o` wrote: MODEL, MODEL.json or MODEL.npz",
+        )
     task = ground_or_exit(file)
     if heuristic != "none" and depth is None and planner is not PlannerName.random:
         depth = DEFAULT_DEPTH[planner.value]
@@ -339,3 +343,10 @@ def _print_summary(
     table.add_row("mean return", f"{s.mean_return:.3f}")
     table.add_row("planning time / decision", f"{s.seconds_per_decision * 1000:.2f} ms")
     out.print(table)
+
+
+def _model_exists(model: Path) -> bool:
+    """A model is the pair MODEL.npz + MODEL.json; accept any of the three spellings."""
+    from relplan.learn.model import model_paths
+
+    return any(p.exists() for p in model_paths(model))

@@ -112,3 +112,14 @@ def test_bad_input(tmp_path: Path, data) -> None:
         assert r.exit_code != 0, args
         assert expect in r.output, (args, r.output)
         assert "Traceback" not in r.output
+
+
+def test_run_takes_the_model_path_fit_wrote(tmp_path: Path, data) -> None:
+    """Regression: `fit -o M` writes M.npz + M.json; `run --model M` must find the pair."""
+    train, _ = data
+    base = tmp_path / "toolbox-F"
+    assert invoke("fit", str(train), "-f", "F", "--lambda", "1", "-o", str(base)).exit_code == 0
+    for spelling in (base, base.with_suffix(".json"), base.with_suffix(".npz")):
+        r = invoke("run", TOOLBOX, "--heuristic", "ridge-F", "--model", str(spelling),
+                   "--depth", "2", "--rollouts", "5", "--episodes", "1", "-q")  # fmt: skip
+        assert r.exit_code == 0, r.output

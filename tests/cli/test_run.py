@@ -90,7 +90,7 @@ def test_exact_heuristic_run() -> None:
     ("args", "message"),
     [
         (["--heuristic", "nonesuch"], "unknown heuristic 'nonesuch'"),
-        (["--heuristic", "exact", "--model", "/nonexistent/model.npz"], "no such file"),
+        (["--heuristic", "ridge-F", "--model", "/nonexistent/model.npz"], "no such model"),
         (["--depth", "0"], "depth must be at least 1"),
         (["--planner", "uct", "--thesis-terminal"], "--thesis-terminal is an mc option"),
         (["--episodes", "0"], "--episodes must be at least 1"),
