@@ -187,7 +187,9 @@ class FastEngine:
     """The :class:`~relplan.sim.batch.Simulator` protocol, vectorised across rows.
 
     ``dense=True`` evaluates conjunctions with a dense float32 BLAS product instead of the
-    sparse int8 one (kept for measurement; see the module docstring).
+    sparse int8 one (kept for measurement; see the module docstring). An engine keeps the
+    applicability its last step computed, so share one between threads only with a lock
+    (or give each thread its own; building one is cheap).
     """
 
     def __init__(self, task: GroundTask, dense: bool = False):
@@ -259,7 +261,6 @@ class FastEngine:
             self.init_timers[f] = t
         # Applicability computed by the last step/reset: (facts, done, (B, D) bool). It is
         # served (once) by applicable() only when the batch's facts and done flags equal these.
-
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # -- the protocol ---------------------------------------------------------------------
