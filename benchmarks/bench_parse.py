@@ -6,11 +6,14 @@ Each file is a valid domain: N/2 decision rules that start an activity and N/2 w
 rules that end one, over N/10 + 1 predicates. The time is the best of ``--repeat`` runs
 of `load_text` (Lark LALR parse, AST, merge, full check). Growth per 10x more rules must
 stay at or below 12x (linear with some slack); the script exits 1 when it does not.
+Times are CPU seconds of this process (best of several runs), since the machine is
+shared and wall-clock times mostly measure the neighbours.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import time
@@ -61,9 +64,12 @@ def generate(n_rules: int) -> str:
 def measure(text: str, repeat: int) -> float:
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        gc.collect()  # start each run from a clean heap, so runs are comparable
+        # CPU time of this process: the machine is shared, and wall-clock time would
+        # mostly measure the neighbours.
+        t0 = time.process_time()
         result = load_text(text, "bench.rules")
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
         if not result.ok:
             raise SystemExit("generated file is invalid:\n" + str(result.errors[:3]))
     return best
@@ -77,12 +83,13 @@ def main() -> int:
     t0 = time.perf_counter()
     parser()  # build the LALR tables once, outside the measurements
     print(f"parser construction: {time.perf_counter() - t0:.3f} s (once per process)")
-    print(f"{'rules':>7} {'lines':>8} {'KiB':>8} {'seconds':>9} {'rules/s':>9} {'x per 10x':>10}")
+    print(f"{'rules':>7} {'lines':>8} {'KiB':>8} {'CPU s':>9} {'rules/s':>9} {'x per 10x':>10}")
     ok = True
     previous: tuple[int, float] | None = None
     for n in args.sizes:
         text = generate(n)
-        secs = measure(text, args.repeat if n <= 1000 else max(1, args.repeat - 1))
+        # Small files are measured more often: their times are short and noisy.
+        secs = measure(text, max(args.repeat, min(100, 2000 // n)))
         growth = ""
         if previous is not None:
             factor = n / previous[0]

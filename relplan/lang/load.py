@@ -14,7 +14,7 @@ from pathlib import Path
 from relplan.lang import ast as A
 from relplan.lang.check import check_domain
 from relplan.lang.diagnostics import Diagnostic, RulesError, error, sort_diagnostics, warning
-from relplan.lang.parse import MAX_SOURCE_BYTES, parse_rules_file
+from relplan.lang.parse import MAX_SOURCE_BYTES, gc_paused, parse_rules_file
 
 MAX_INCLUDE_DEPTH = 64
 
@@ -224,9 +224,10 @@ def _finish(loader: _Loader, default_name: str) -> LoadResult:
     diags = list(loader.diagnostics)
     if any(d.is_error for d in diags) or not loader.files:
         return LoadResult(None, sort_diagnostics(diags), loader.sources)
-    domain, merge_diags = merge(loader.files, default_name)
-    diags.extend(merge_diags)
-    diags.extend(check_domain(domain))
+    with gc_paused():  # merging and checking allocate many small objects too
+        domain, merge_diags = merge(loader.files, default_name)
+        diags.extend(merge_diags)
+        diags.extend(check_domain(domain))
     diags = sort_diagnostics(diags)
     ok = not any(d.is_error for d in diags)
     return LoadResult(domain if ok else None, diags, loader.sources)

@@ -457,7 +457,7 @@ def _parse_tree(text: str, file: str) -> Tree:
 
 
 @contextlib.contextmanager
-def _gc_paused() -> Iterator[None]:
+def gc_paused() -> Iterator[None]:
     """Pause the cyclic garbage collector while a tree is built: parsing allocates
     millions of small acyclic objects, and the collector's full passes over the growing
     heap made large files parse in superlinear time (17x per 10x rules instead of 8x)."""
@@ -501,10 +501,11 @@ def parse_rules_file(text: str, file: str = "<string>") -> A.RulesFile:
                 )
             ]
         )
-    with _gc_paused():
+    with gc_paused():
         tree = _parse_tree(text, file)
         transformer = _ToAst(file)
         result = transformer.transform(tree)
+        del tree  # free the Lark tree's millions of objects while the collector sleeps
     if transformer.problems:
         raise RulesError(transformer.problems)
     assert isinstance(result, A.RulesFile)
