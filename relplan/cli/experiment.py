@@ -104,7 +104,7 @@ def experiment(
         ..., help="Experiment config (TOML), e.g. experiments/smoke.toml."
     ),
     output: Path | None = typer.Option(
-        None, "--output", "-o", help="Output folder (default: results/<config name>)."
+        None, "--output", "-o", help="Output folder (default: out/<config name>)."
     ),
     jobs: int | None = typer.Option(
         None, "--jobs", "-j", help="Parallel workers (default: the number of cores)."
@@ -134,7 +134,7 @@ def experiment(
         cfg = load_config(config)
     except ConfigError as exc:
         raise fail(escape(exc.message), exc.hint) from None
-    out_dir = output if output is not None else Path("results") / cfg.name
+    out_dir = output if output is not None else Path("out") / cfg.name
     if out_dir.exists() and not out_dir.is_dir():
         raise fail(f"{out_dir} exists and is not a folder", "give another --output")
 
