@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from relplan.experiments.config import ConfigError, ExperimentConfig, load_config
-from relplan.experiments.executors import ExecutorError, ExecutorKind, make_executor
+from relplan.experiments.executors import ExecutorError, ExecutorKind, default_jobs, make_executor
 from relplan.experiments.library import ExperimentTaskError
 from relplan.experiments.runner import (
     ExperimentError,
@@ -53,7 +53,7 @@ def run_experiment(
     cfg = load_config(config) if isinstance(config, Path) else config
     t0 = time.perf_counter()
     with make_executor(executor, jobs, scheduler) as (ex, where):
-        slots = jobs or 1
+        slots = jobs or default_jobs()
         if log is not None:
             log(f"running {cfg.name} on {where} into {out_dir}")
         runner = Runner(cfg, out_dir, ex, slots=slots, progress=progress, log=log)

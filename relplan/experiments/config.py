@@ -23,11 +23,10 @@ import json
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-FEATURE_KINDS = ("F", "FF2", "FA", "FF2A")
 FeatureKind = Literal["F", "FF2", "FA", "FF2A"]
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 DEFAULT_LAMBDAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
@@ -53,9 +52,6 @@ def _check_name(value: str) -> str:
             "(it becomes part of file names)"
         )
     return value
-
-
-Name = Annotated[str, Field(min_length=1)]
 
 
 class DatasetPart(_Strict):

@@ -36,7 +36,7 @@ from typing import Any, Protocol
 
 from relplan.experiments import library
 from relplan.experiments.config import DatasetPart, ExperimentConfig, stable_hash
-from relplan.experiments.store import ResultStore, atomic_write_text
+from relplan.experiments.store import ResultStore, atomic_write_bytes, atomic_write_text
 from relplan.experiments.tasks import (
     EpisodeTask,
     FitTask,
@@ -51,9 +51,10 @@ from relplan.experiments.tasks import (
 # How many states an episode is guessed to give before any has been collected (sizes
 # the first wave of a `states = N` dataset part; later waves use the measured mean).
 _FIRST_GUESS_STATES = 15
-# At most this many tasks are in flight per worker slot: keeps Ctrl-C and errors prompt
-# without starving the pool.
+# Tasks in flight at once: at least _MIN_IN_FLIGHT, or _IN_FLIGHT per worker slot. Enough
+# to keep a cluster busy, few enough that Ctrl-C and errors stop the run promptly.
 _IN_FLIGHT = 64
+_MIN_IN_FLIGHT = 256
 
 
 class Progress(Protocol):
@@ -107,7 +108,7 @@ def _run_tasks(
     """Submit ``tasks`` (a bounded number at a time), append each result as it comes."""
     pending: dict[Future[dict[str, Any]], str] = {}
     it: Iterator[Any] = iter(tasks)
-    limit = max(2, slots * _IN_FLIGHT)
+    limit = max(_MIN_IN_FLIGHT, slots * _IN_FLIGHT)
     exhausted = False
     try:
         while True:
@@ -398,8 +399,6 @@ class Runner:
             base = self.out / "models" / f"{n}-{k}"
             for suffix, data in row["model_files"].items():
                 target = base.with_name(base.name + suffix)
-                from relplan.experiments.store import atomic_write_bytes
-
                 atomic_write_bytes(target, unb64(data))
         return out
 
