@@ -335,7 +335,11 @@ class Runner:
         return tasks
 
     def _write_dataset(self, name: str, records: list[dict[str, Any]]) -> None:
-        text = "".join(json.dumps(r, sort_keys=False, allow_nan=False) + "\n" for r in records)
+        """The dataset in relplan's format, validated, fields in schema order (so that the
+        file is the same whether its episodes were computed now or reused)."""
+        from relplan.learn.dataset import StateRecord
+
+        text = "".join(StateRecord.model_validate(r).model_dump_json() + "\n" for r in records)
         atomic_write_text(self.out / "datasets" / f"{name}.jsonl", text)
 
     # -- stage 2: fits ----------------------------------------------------------------------
