@@ -27,6 +27,11 @@ Choices (see docs/planners.md):
 - ``rollout_dead_ends=False`` runs the rollouts on the task without its dead-end
   conditions (as the thesis's C++ rollouts, which knew nothing of dead ends), while the
   real episode still ends at a dead end.
+
+Engines: on the fast engine the rollout loop of :meth:`Rollouts.run` runs either as numpy
+batch steps or, with ``engine="auto"`` when numba is installed (or ``engine="numba"``), in
+the compiled kernel of :mod:`relplan.sim.kernel`, which gives bit-for-bit the same returns
+and final states for the same generator; ``engine="fast"`` keeps the numpy loop.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from relplan.plan.protocol import (
 )
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState, Simulator
+from relplan.sim.kernel import RolloutKernel, kernel_for
 
 # Compact the working batch once fewer than this fraction of its rows are still running:
 # stepping finished rows costs engine time, copying costs numpy time.
@@ -109,11 +115,13 @@ class Rollouts:
         sim: Simulator,
         options: RolloutOptions,
         heuristic: Heuristic | None = None,
+        kernel: RolloutKernel | None = None,
     ):
         self.sim = sim
         self.task = sim.task
         self.options = options
         self.heuristic = heuristic
+        self.kernel = kernel  # the compiled loop for ``sim`` (None: numpy batch steps)
         self.gamma = float(sim.task.options.discount)
         self.steps_simulated = 0  # decisions simulated, for statistics
 
@@ -137,6 +145,8 @@ class Rollouts:
         ``first`` are the rows' first decisions (random when None). ``depth_done`` decisions
         already count against ``depth`` (uct's tree steps do not: its leaves start fresh).
         """
+        if self.kernel is not None:
+            return self._run_kernel(batch, rng, first, depth_done)
         opts = self.options
         n = len(batch)
         returns = np.zeros(n)
@@ -195,6 +205,39 @@ class Rollouts:
             _put_rows(batch, ids, work)
         return returns
 
+    def _run_kernel(
+        self,
+        batch: BatchState,
+        rng: np.random.Generator,
+        first: np.ndarray | None,
+        depth_done: int,
+    ) -> np.ndarray:
+        """:meth:`run` with the loop in the compiled kernel; the heuristic is evaluated here,
+        on the same batches of states (same rows, same order) as the numpy loop uses."""
+        assert self.kernel is not None
+        opts = self.options
+        res = self.kernel.run(batch, rng, first, opts.depth, depth_done, _COMPACT_BELOW)
+        self.steps_simulated += res.simulated
+        returns = res.returns
+        if opts.depth is None or self.heuristic is None:
+            return returns
+        if opts.thesis_terminal:
+            # the numpy loop replaces an ended rollout's return in the step it ended, one
+            # heuristic call per step, and then adds disc * 0.0 while the row stays in the
+            # working batch (which only turns -0.0 into 0.0)
+            for t in np.unique(res.end_t[res.end_t >= 0]):
+                rows = np.flatnonzero(res.end_t == t)
+                disc = res.end_disc[rows[0]]
+                returns[rows] = disc * self.gamma * self._terminal_values(batch.take(rows))
+                later = rows[res.after_end[rows]]
+                returns[later] += 0.0
+        keep = np.flatnonzero(~batch.done)
+        if keep.size:
+            tail = batch.take(keep)
+            values = self.heuristic.state_values(tail, self.sim.applicable(tail))
+            returns[keep] += res.disc * values
+        return returns
+
     def _terminal_values(self, ended: BatchState) -> np.ndarray:
         """The heuristic's value of states where rollouts ended, as if they had not (the
         thesis's terminal-state rule); their applicable decisions are listed as usual."""
@@ -233,7 +276,11 @@ class MCPlanner:
             if simulator is not None
             else make_simulator_for(rollout_task(task, self.options), engine)
         )
-        self.rollouts = Rollouts(sim, self.options, heuristic)
+        # auto: the compiled rollout loop whenever it can run (numba installed, fast engine)
+        kernel = kernel_for(sim) if engine in ("auto", "numba") else None
+        if engine == "numba" and kernel is None:
+            raise ValueError("engine numba needs numba installed and the fast engine")
+        self.rollouts = Rollouts(sim, self.options, heuristic, kernel)
 
     def reset(self) -> None:
         pass

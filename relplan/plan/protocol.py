@@ -71,11 +71,25 @@ def as_row(task: GroundTask, state: BatchState | R.State) -> BatchState:
     return BatchState.from_states(task, [state])
 
 
+ENGINES = ("auto", "fast", "numba", "reference")
+
+
 def make_simulator_for(task: GroundTask, engine: str = "auto") -> Simulator:
     """The simulator planners run on: ``fast`` (the batched engine), ``reference`` (the
-    row-by-row oracle), or ``auto`` (the fast engine when it is available)."""
+    row-by-row oracle), or ``auto`` (the fast engine when it is available). ``numba`` is
+    the fast engine too; it tells ``mc`` to run its rollouts in the compiled kernel
+    (:mod:`relplan.sim.kernel`), which ``auto`` also does when numba is installed."""
     if engine == "reference":
         return ReferenceBatch(task)
+    if engine == "numba":
+        from relplan.sim.kernel import HAVE_NUMBA
+
+        if not HAVE_NUMBA:
+            raise ValueError(
+                "engine numba needs the numba package: pip install 'relplan[fast]' "
+                "(or use --engine fast)"
+            )
+        engine = "fast"
     try:
         from relplan.sim import make_simulator  # type: ignore[attr-defined]
     except ImportError:
@@ -85,7 +99,7 @@ def make_simulator_for(task: GroundTask, engine: str = "auto") -> Simulator:
             ) from None
         return ReferenceBatch(task)
     if engine not in ("auto", "fast"):
-        raise ValueError(f"unknown engine {engine!r}: use auto, fast or reference")
+        raise ValueError(f"unknown engine {engine!r}: use auto, fast, numba or reference")
     return make_simulator(task, "fast")
 
 
