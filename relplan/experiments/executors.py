@@ -80,17 +80,39 @@ def make_executor(
             ex.shutdown()
         return
     if kind == "local":
-        pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"))
-        try:
-            yield pool, f"local processes ({n} workers)"
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+        with _single_threaded_children():
+            pool = ProcessPoolExecutor(
+                max_workers=n, mp_context=multiprocessing.get_context("spawn")
+            )
+            try:
+                yield pool, f"local processes ({n} workers)"
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
         return
     if kind == "dask":
-        with _dask_executor(n, scheduler) as pair:
+        with _single_threaded_children(), _dask_executor(n, scheduler) as pair:
             yield pair
         return
     raise ExecutorError(f"unknown executor {kind!r}", "use local, dask or serial")
+
+
+# Thread pools of the numeric libraries. Each worker process is one job slot; letting
+# every worker's BLAS start a thread per core as well would oversubscribe the machine.
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Worker processes started in this block run their numeric libraries single-threaded
+    (unless the user set the variables: their settings win)."""
+    added = [v for v in _THREAD_VARS if v not in os.environ]
+    for v in added:
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v in added:
+            os.environ.pop(v, None)
 
 
 @contextmanager
