@@ -1,4 +1,5 @@
-"""Planning speed: time per decision of `mc` (and `uct`) on the fast engine and on the reference.
+"""Planning speed: time per decision of `mc` (and `uct`) on the numba kernel, the fast engine and
+the reference.
 
     python benchmarks/bench_planner.py            # full run (a few minutes on 2 shared cores)
     python benchmarks/bench_planner.py --quick    # fewer decisions, smaller N on the reference
@@ -8,10 +9,14 @@ Measured, in one run so that the ratios compare like with like on a noisy machin
 
 - mc at N = 10, 100, 1000 rollouts per decision on toolbox-horizon.rules (rollouts run to
   the goal or the 100-decision horizon, as the C++ original) and on toolbox.rules (rollouts
-  also stop at dead ends), on the fast engine;
+  also stop at dead ends), with the rollouts in the numba kernel (``engine="numba"``, what
+  ``auto`` uses when numba is installed) and in the numpy loop on the fast engine
+  (``engine="fast"``), and the speed-up;
+- the numba kernel's first call, separately: compiling into an empty cache (in a child
+  process with its own NUMBA_CACHE_DIR) and loading the cached code (in this process);
 - the same planner driven by the reference interpreter (smaller N), and the ratio;
 - uct at N = 100 on toolbox.rules (per-simulation Python tree code, batched in waves);
-- 100 episodes of mc at N = 100 on toolbox.rules, wall time.
+- 100 episodes of mc at N = 100 on toolbox.rules, wall time, with the kernel and without.
 
 Decisions are those of real episodes (planning time only, the real steps excluded), so
 the states are the ones a planner meets. Targets (issue 4): at most 5 ms per decision at
@@ -23,9 +28,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from relplan.ground import ground
 from relplan.lang.load import load_file
@@ -33,6 +42,7 @@ from relplan.plan.episode import run_episode, run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.protocol import make_simulator_for
 from relplan.plan.uct import UCTOptions, UCTPlanner
+from relplan.sim.kernel import HAVE_NUMBA
 
 DOMAINS = Path(__file__).resolve().parents[1] / "domains"
 TARGET_MS_N100 = 5.0
@@ -51,6 +61,40 @@ def per_decision(task, planner, engine: str, min_decisions: int, seed: int = 0) 
     return {"ms_per_decision": 1000 * seconds / decisions, "decisions": decisions}
 
 
+_FIRST_CALL = """
+import time, numpy as np
+from pathlib import Path
+from relplan.ground import ground
+from relplan.lang.load import load_file
+from relplan.plan.mc import MCOptions, MCPlanner
+task = ground(load_file(Path({path!r})).domain)
+planner = MCPlanner(task, MCOptions(rollouts=10), engine="numba")
+row = planner.rollouts.sim.reset(1, np.random.default_rng(0))
+t = time.perf_counter()
+planner.plan(row, np.random.default_rng(0))
+print(time.perf_counter() - t)
+"""
+
+
+def first_call_seconds(task, path: Path) -> dict[str, float]:
+    """The kernel's first call: compiled into an empty cache (child process), and loaded
+    from the cache (this process; later calls in the process pay neither)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        cold = subprocess.run(
+            [sys.executable, "-c", _FIRST_CALL.format(path=str(path))],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    planner = MCPlanner(task, MCOptions(rollouts=10), engine="numba")
+    row = planner.rollouts.sim.reset(1, np.random.default_rng(0))
+    t = time.perf_counter()
+    planner.plan(row, np.random.default_rng(0))
+    return {"compile_s": float(cold.stdout.split()[-1]), "cached_s": time.perf_counter() - t}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer decisions, smaller reference N")
@@ -62,25 +106,49 @@ def main() -> None:
     def report(row: dict) -> None:
         rows.append(row)
         ratio = f"  x{row['ratio']:.1f} vs fast" if "ratio" in row else ""
+        if "ratio_numba" in row:
+            ratio += f", x{row['ratio_numba']:.0f} vs numba"
+        if "speedup" in row:
+            ratio = f"  {row['speedup']:.1f}x faster than fast"
         print(
             f"{row['domain']:<16} {row['planner']:<4} N={row['rollouts']:<5} {row['engine']:<9} "
             f"{row['ms_per_decision']:9.2f} ms/decision  ({row['decisions']} decisions){ratio}",
             flush=True,
         )
 
+    first_call: dict[str, float] = {}
+    if HAVE_NUMBA:
+        path = DOMAINS / "toolbox.rules"
+        first_call = first_call_seconds(ground(load_file(path).domain), path)
+        print(
+            f"numba kernel first call: {first_call['compile_s']:.1f} s compiling (empty cache), "
+            f"{first_call['cached_s']:.2f} s loading the cache; excluded from the rows below",
+            flush=True,
+        )
+    else:
+        print("numba is not installed: no kernel rows (pip install 'relplan[fast]')")
     for name in ("toolbox-horizon", "toolbox"):
         task = ground(load_file(DOMAINS / f"{name}.rules").domain)
         fast: dict[int, float] = {}
+        kernel: dict[int, float] = {}
         for n in (10, 100, 1000):
-            planner = MCPlanner(task, MCOptions(rollouts=n), engine="fast")
             need = {10: 60, 100: 40, 1000: 14}[n] // (2 if quick else 1)
+            planner = MCPlanner(task, MCOptions(rollouts=n), engine="fast")
             r = per_decision(task, planner, "fast", need)
             fast[n] = r["ms_per_decision"]
             report({"domain": name, "planner": "mc", "rollouts": n, "engine": "fast", **r})
+            if HAVE_NUMBA:
+                planner = MCPlanner(task, MCOptions(rollouts=n), engine="numba")
+                r = per_decision(task, planner, "numba", need)
+                r["speedup"] = fast[n] / r["ms_per_decision"]
+                kernel[n] = r["ms_per_decision"]
+                report({"domain": name, "planner": "mc", "rollouts": n, "engine": "numba", **r})
         for n in (10,) if quick else (10, 100):
             planner = MCPlanner(task, MCOptions(rollouts=n), engine="reference")
             r = per_decision(task, planner, "reference", 10 if quick else 20)
             r["ratio"] = r["ms_per_decision"] / fast[n]
+            if n in kernel:
+                r["ratio_numba"] = r["ms_per_decision"] / kernel[n]
             report({"domain": name, "planner": "mc", "rollouts": n, "engine": "reference", **r})
 
     toolbox = ground(load_file(DOMAINS / "toolbox.rules").domain)
@@ -98,33 +166,42 @@ def main() -> None:
         )
 
     episodes = 20 if quick else 100
-    planner = MCPlanner(toolbox, MCOptions(rollouts=100), engine="fast")
-    t0 = time.perf_counter()
-    summary = run_episodes(toolbox, planner, episodes, seed=0, engine="fast")
-    wall = time.perf_counter() - t0
-    print(
-        f"toolbox          mc   N=100   {episodes} episodes: {wall:.2f} s wall "
-        f"({summary.decisions} decisions, success {summary.success_rate:.0%}, "
-        f"mean steps {summary.mean_steps})"
-    )
+    walls: dict[str, dict] = {}
+    best = "numba" if HAVE_NUMBA else "fast"  # what engine="auto" runs
+    for engine in ("numba", "fast") if HAVE_NUMBA else ("fast",):
+        planner = MCPlanner(toolbox, MCOptions(rollouts=100), engine=engine)
+        t0 = time.perf_counter()
+        summary = run_episodes(toolbox, planner, episodes, seed=0, engine=engine)
+        wall = time.perf_counter() - t0
+        walls[engine] = {"wall_seconds": wall, "decisions": summary.decisions}
+        print(
+            f"toolbox          mc   N=100   {engine:<6} {episodes} episodes: {wall:.2f} s wall "
+            f"({summary.decisions} decisions, success {summary.success_rate:.0%}, "
+            f"mean steps {summary.mean_steps})"
+        )
     toolbox_ms = next(
         r["ms_per_decision"]
         for r in rows
         if r["domain"] == "toolbox" and r["planner"] == "mc" and r["rollouts"] == 100
-        and r["engine"] == "fast"
+        and r["engine"] == best
     )  # fmt: skip
-    scaled = wall * (100 / episodes)
+    scaled = walls[best]["wall_seconds"] * (100 / episodes)
     print(
-        f"\ntargets: mc N=100 on toolbox {toolbox_ms:.2f} ms/decision (target <= {TARGET_MS_N100}) "
-        f"{'met' if toolbox_ms <= TARGET_MS_N100 else 'MISSED'}; "
+        f"\ntargets ({best}): mc N=100 on toolbox {toolbox_ms:.2f} ms/decision "
+        f"(target <= {TARGET_MS_N100}) {'met' if toolbox_ms <= TARGET_MS_N100 else 'MISSED'}; "
         f"100 episodes {scaled:.1f} s (target < {TARGET_EPISODES_S}) "
         f"{'met' if scaled < TARGET_EPISODES_S else 'MISSED'}"
     )
     if args.json:
         doc = {
             "rows": rows,
-            "episodes": {"n": episodes, "wall_seconds": wall, "decisions": summary.decisions},
-            "targets": {"ms_per_decision_n100": toolbox_ms, "episodes_100_seconds": scaled},
+            "first_call": first_call,
+            "episodes": {"n": episodes, **walls},
+            "targets": {
+                "engine": best,
+                "ms_per_decision_n100": toolbox_ms,
+                "episodes_100_seconds": scaled,
+            },
         }
         fd, tmp = tempfile.mkstemp(dir=args.json.parent or Path("."), suffix=".tmp")
         with os.fdopen(fd, "w") as f:

@@ -47,7 +47,9 @@ def collect_command(
     ),
     seed: int = typer.Option(0, "--seed", "-s", help="Random seed (episode i uses (seed, i))."),
     append: bool = typer.Option(False, "--append", help="Add to OUT instead of replacing it."),
-    engine: str = typer.Option("auto", "--engine", help="Simulator: auto, fast or reference."),
+    engine: str = typer.Option(
+        "auto", "--engine", help="Simulator: auto, fast, numba or reference."
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the mc planner and write one record per visited state (see docs/data.md)."""

@@ -43,6 +43,7 @@ class Format(StrEnum):
 class Engine(StrEnum):
     auto = "auto"
     fast = "fast"
+    numba = "numba"
     reference = "reference"
 
 
@@ -106,7 +107,10 @@ def run(
         0.0, "--explore", help="Probability of a random action instead of the planner's."
     ),
     engine: Engine = typer.Option(
-        Engine.auto, "--engine", help="Simulator: auto, fast or reference."
+        Engine.auto,
+        "--engine",
+        help="Simulator: auto (mc's rollouts compiled when numba is installed), fast (numpy), "
+        "numba (compiled, needs relplan[fast]) or reference.",
     ),
     format: Format = typer.Option(Format.text, "--format", help="text or json."),
     trace: bool = typer.Option(False, "--trace", help="Show every decision with its Q estimates."),
