@@ -61,6 +61,20 @@ _CHAINING = 1
 # The numpy engine names the rules that fired in the current and the last 8 chaining rounds.
 _RECENT_ROUNDS = 8
 
+# numpy's PCG64 (the bit generator of ``np.random.default_rng``): a 128-bit LCG with the
+# XSL-RR output, ``random()`` = (next64 >> 11) / 2**53. The kernel runs it itself, on the
+# generator's state, so that it can *skip* the draws nobody uses (most of a chaining round's
+# (rows x world rules) uniforms) in O(log n) instead of producing them one by one.
+_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
+_MASK64 = (1 << 64) - 1
+_MULT_HI = np.uint64(_PCG_MULT >> 64)
+_MULT_LO = np.uint64(_PCG_MULT & _MASK64)
+_M32 = np.uint64(0xFFFFFFFF)
+_S32 = np.uint64(32)
+_ONE = np.uint64(1)
+_ZERO = np.uint64(0)
+_JUMP_BITS = 48  # skips up to 2**48 draws at once (a round draws rows x rules)
+
 
 class KernelTask(NamedTuple):
     """A grounded task as flat arrays for the kernel (built once per engine).
@@ -107,6 +121,7 @@ class KernelTask(NamedTuple):
     world_eff0: np.ndarray
     dec_thr: np.ndarray  # (D, k) cumulative outcome probabilities, +inf padded
     world_thr: np.ndarray
+    world_random: np.ndarray  # (R,) bool: the rule's outcome depends on its draw
     timer_cols: np.ndarray  # facts that can carry a timer
     term_of: np.ndarray  # their Terminate facts
 
@@ -195,6 +210,13 @@ def compile_task(engine: FastEngine) -> KernelTask:
         world_eff0=np.ascontiguousarray(engine.world_eff0, dtype=np.int64),
         dec_thr=np.ascontiguousarray(engine.dec_thr, dtype=np.float64),
         world_thr=np.ascontiguousarray(engine.world_thr, dtype=np.float64),
+        world_random=np.array(
+            [
+                engine.world_thr.shape[1] > 0 and np.isfinite(engine.world_thr[r, 0])
+                for r in range(len(task.world_rules))
+            ],
+            dtype=np.bool_,
+        ),
         timer_cols=np.ascontiguousarray(engine.timer_cols, dtype=np.int64),
         term_of=np.ascontiguousarray(engine.term_of, dtype=np.int64),
     )
@@ -217,6 +239,75 @@ def _holds(facts, b, pos_ptr, pos, neg_ptr, neg, c):  # pragma: no cover - compi
 @njit(cache=True, nogil=True, inline="always")
 def _cond(kt, facts, b, c):  # pragma: no cover - compiled
     return _holds(facts, b, kt.cond_pos_ptr, kt.cond_pos, kt.cond_neg_ptr, kt.cond_neg, c)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _mulhi(a, b):  # pragma: no cover - compiled
+    """The high 64 bits of the 128-bit product of two uint64."""
+    a_lo, a_hi, b_lo, b_hi = a & _M32, a >> _S32, b & _M32, b >> _S32
+    ll, hl, lh, hh = a_lo * b_lo, a_hi * b_lo, a_lo * b_hi, a_hi * b_hi
+    cross = (ll >> _S32) + (hl & _M32) + lh
+    return (hl >> _S32) + (cross >> _S32) + hh
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _affine(mh, ml, ph, pl, sh, sl):  # pragma: no cover - compiled
+    """m * s + p modulo 2**128, on (high, low) uint64 halves."""
+    lo = ml * sl
+    hi = _mulhi(ml, sl) + mh * sl + ml * sh
+    out_lo = lo + pl
+    hi = hi + ph + (_ONE if out_lo < lo else _ZERO)
+    return hi, out_lo
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pcg_double(pcg):  # pragma: no cover - compiled
+    """numpy's PCG64 ``random()``; ``pcg`` = [state hi, state lo, inc hi, inc lo]."""
+    hi, lo = _affine(_MULT_HI, _MULT_LO, pcg[2], pcg[3], pcg[0], pcg[1])
+    pcg[0] = hi
+    pcg[1] = lo
+    rot = hi >> np.uint64(58)
+    v = hi ^ lo
+    out = (v >> rot) | (v << ((np.uint64(64) - rot) & np.uint64(63)))
+    return np.float64(out >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, nogil=True)
+def _pcg_jumps(pcg):  # pragma: no cover - compiled
+    """(bits, 4) uint64: the affine map of 2**j LCG steps (multiplier, increment) per j."""
+    tab = np.empty((_JUMP_BITS, 4), dtype=np.uint64)
+    mh, ml, ph, pl = _MULT_HI, _MULT_LO, pcg[2], pcg[3]
+    for j in range(_JUMP_BITS):
+        tab[j, 0] = mh
+        tab[j, 1] = ml
+        tab[j, 2] = ph
+        tab[j, 3] = pl
+        # f(f(s)) for f(s) = m s + p is m^2 s + (m + 1) p
+        m1h, m1l = _affine(_ZERO, _ONE, _ZERO, _ONE, mh, ml)  # m + 1
+        ph, pl = _affine(m1h, m1l, _ZERO, _ZERO, ph, pl)
+        mh, ml = _affine(mh, ml, _ZERO, _ZERO, mh, ml)
+    return tab
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pcg_skip(pcg, tab, k):  # pragma: no cover - compiled
+    """Advance the generator by ``k`` draws (the powers of two of ``k`` commute)."""
+    j = 0
+    while k > 0:
+        if k & 1:
+            hi, lo = _affine(tab[j, 0], tab[j, 1], tab[j, 2], tab[j, 3], pcg[0], pcg[1])
+            pcg[0] = hi
+            pcg[1] = lo
+        k >>= 1
+        j += 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _draw(rng, pcg):  # pragma: no cover - compiled
+    """One uniform: from the PCG64 state when the kernel runs it, else from ``rng``."""
+    if pcg.size:
+        return _pcg_double(pcg)
+    return rng.random()
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -277,7 +368,7 @@ def _apply_decision(kt, facts, timers, b, e):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _chain(
-    kt, facts, timers, work, n_work, live, rng, fire_e, fire_n, bf, bt, bpos, last_round
+    kt, facts, timers, work, n_work, live, rng, pcg, jumps, fire_e, fire_n, bf, bt, bpos, last_round
 ):  # pragma: no cover - compiled
     """Forward-chain the live rows of ``work`` in global rounds, as the engine does:
     a round draws (n_work, R) uniforms when any of its rows has a firing rule. Returns
@@ -309,10 +400,31 @@ def _chain(
                 last_round[fire_e[a, k]] = rounds
         if rounds > kt.max_chaining:
             return rounds
-        # one uniform per (row of the working batch, world rule), row-major
-        u = np.empty(n_work * R)
-        for i in range(n_work * R):
-            u[i] = rng.random()
+        # one uniform per (row of the working batch, world rule), row-major; each firing
+        # rule is replaced by its sampled effect row
+        if pcg.size:  # PCG64: produce the draws that are used, skip the others
+            used = 0
+            for a in range(n_active):
+                p = active[a]
+                for k in range(fire_n[a]):
+                    r = fire_e[a, k]
+                    u = 0.0  # a rule with one outcome ignores its draw
+                    if kt.world_random[r]:
+                        pos = p * R + r  # increasing: rows, then rules, in order
+                        _pcg_skip(pcg, jumps, pos - used)
+                        u = _pcg_double(pcg)
+                        used = pos + 1
+                    fire_e[a, k] = kt.world_eff0[r] + _outcome(kt.world_thr, r, u)
+            _pcg_skip(pcg, jumps, n_work * R - used)
+        else:
+            u_all = np.empty(n_work * R)
+            for i in range(n_work * R):
+                u_all[i] = rng.random()
+            for a in range(n_active):
+                p = active[a]
+                for k in range(fire_n[a]):
+                    r = fire_e[a, k]
+                    fire_e[a, k] = kt.world_eff0[r] + _outcome(kt.world_thr, r, u_all[p * R + r])
         n_next = 0
         for a in range(n_active):
             nf = fire_n[a]
@@ -320,9 +432,6 @@ def _chain(
                 continue
             p = active[a]
             b = work[p]
-            for k in range(nf):  # rule -> its sampled effect row
-                r = fire_e[a, k]
-                fire_e[a, k] = kt.world_eff0[r] + _outcome(kt.world_thr, r, u[p * R + r])
             m = 0  # the touched positions (deletes, adds and starts) as they were before
             for k in range(nf):
                 e = fire_e[a, k]
@@ -397,8 +506,11 @@ def run_rollouts(
     depth_done,
     compact_below,
     rng,
+    pcg,
 ):  # pragma: no cover - compiled
-    """Play the rows out in place (see the module docstring).
+    """Play the rows out in place (see the module docstring). ``pcg`` is the state of
+    ``rng``'s PCG64 bit generator, [state hi, state lo, inc hi, inc lo], which the kernel
+    then advances instead of ``rng`` (the caller writes it back); empty: draw from ``rng``.
 
     Returns (returns, disc, simulated, status, end_t, end_disc, after_end, last_round):
     the (B,) returns; the discount reached (for the heuristic's tail value); decisions
@@ -436,6 +548,10 @@ def run_rollouts(
     bf = np.empty(bpos.size, dtype=np.bool_)
     bt = np.empty(bpos.size)
     hits = np.empty(max(kt.timer_cols.size, 1), dtype=np.int64)
+    if pcg.size:
+        jumps = _pcg_jumps(pcg)
+    else:
+        jumps = np.empty((0, 4), dtype=np.uint64)
     disc = 1.0
     t = depth_done
     use_first = has_first
@@ -475,7 +591,7 @@ def run_rollouts(
         else:  # protocol.uniform_choice: one draw per row of the working batch
             for i in range(n_work):
                 b = work[i]
-                u = rng.random()
+                u = _draw(rng, pcg)
                 c = counts[b]
                 if c == 0:
                     dec[b] = 0
@@ -490,7 +606,7 @@ def run_rollouts(
                         seen += 1
         # FastEngine.step: the decisions' outcome draws, for every row of the batch
         for i in range(n_work):
-            u_dec[work[i]] = rng.random()
+            u_dec[work[i]] = _draw(rng, pcg)
         for a in range(n_live):
             b = work[live[a]]
             d = dec[b]
@@ -510,6 +626,8 @@ def run_rollouts(
             n_work,
             live[:n_live],
             rng,
+            pcg,
+            jumps,
             fire_e,
             fire_n,
             bf,
@@ -623,6 +741,15 @@ class RolloutKernel:
                 raise ValueError(f"expected {n} first decisions, got {first_arr.shape}")
             if n and (first_arr.min() < 0 or first_arr.max() >= self.kt.n_decisions):
                 raise ValueError(f"decision index out of range 0..{self.kt.n_decisions - 1}")
+        bits = rng.bit_generator
+        # numpy's default bit generator: the kernel runs it on a copy of its state, skipping
+        # unused draws, and writes the state back (any other generator: drawn one by one)
+        state = bits.state if type(bits) is np.random.PCG64 else None
+        if state is not None:
+            s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
+            pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
+        else:
+            pcg = np.empty(0, dtype=np.uint64)
         returns, disc, simulated, status, end_t, end_disc, after_end, last_round = run_rollouts(
             self.kt,
             batch.facts,
@@ -639,7 +766,11 @@ class RolloutKernel:
             int(depth_done),
             float(compact_below),
             rng,
+            pcg,
         )
+        if state is not None:
+            state["state"]["state"] = (int(pcg[0]) << 64) | int(pcg[1])
+            bits.state = state
         if status == _CHAINING:
             rounds = int(simulated)
             looping = np.flatnonzero(last_round >= rounds - _RECENT_ROUNDS)

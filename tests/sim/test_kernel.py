@@ -18,7 +18,16 @@ from relplan.plan.mc import RolloutOptions, Rollouts, rollout_task  # noqa: E402
 from relplan.plan.protocol import uniform_choice  # noqa: E402
 from relplan.sim.batch import BatchState  # noqa: E402
 from relplan.sim.engine import FastEngine  # noqa: E402
-from relplan.sim.kernel import HAVE_NUMBA, RolloutKernel, compile_task, kernel_for  # noqa: E402
+from relplan.sim.kernel import (  # noqa: E402
+    _MASK64,
+    HAVE_NUMBA,
+    RolloutKernel,
+    _pcg_double,
+    _pcg_jumps,
+    _pcg_skip,
+    compile_task,
+    kernel_for,
+)
 from relplan.sim.reference import ChainingError  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -70,12 +79,13 @@ def compare(
     seed: int,
     first: np.ndarray | None = None,
     depth_done: int = 0,
+    bits: type[np.random.BitGenerator] = np.random.PCG64,
 ) -> str:
     """Run the rollouts both ways from copies of ``batch``; assert everything is equal."""
     numpy_loop = Rollouts(engine, options)
     kernel = Rollouts(engine, options, kernel=RolloutKernel(engine))
     b1, b2 = batch.copy(), batch.copy()
-    r1, r2 = np.random.default_rng(seed), np.random.default_rng(seed)
+    r1, r2 = np.random.Generator(bits(seed)), np.random.Generator(bits(seed))
     outcome = []
     for rollouts, b, r in ((numpy_loop, b1, r1), (kernel, b2, r2)):
         try:
@@ -131,6 +141,33 @@ def test_kernel_matches_numpy_loop_with_first_actions(path: Path) -> None:
     assert compare(engine, batch, RolloutOptions(), 3, first=first) == "ok"
     no_dead = FastEngine(rollout_task(task, RolloutOptions(rollout_dead_ends=False)))
     assert compare(no_dead, batch, RolloutOptions(), 4, first=first) == "ok"
+
+
+@pytest.mark.parametrize("bits", [np.random.MT19937, np.random.PCG64DXSM, np.random.Philox])
+def test_kernel_matches_numpy_loop_with_other_bit_generators(bits) -> None:
+    # drawn one by one through numba's Generator.random() (PCG64 is skipped ahead instead)
+    for name in ("toolbox.rules", "kitchen.rules"):
+        engine = FastEngine(load_task(DOMAINS / name))
+        for seed in range(2):
+            batch = mixed_batch(engine, 20, seed)
+            assert compare(engine, batch, RolloutOptions(), seed, bits=bits) == "ok"
+            assert compare(engine, batch, RolloutOptions(depth=2), seed, bits=bits) == "ok"
+
+
+def _skip_then_draw(rng: np.random.Generator, k: int) -> float:
+    state = rng.bit_generator.state["state"]
+    s, inc = int(state["state"]), int(state["inc"])
+    pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
+    _pcg_skip(pcg, _pcg_jumps(pcg), k)
+    return float(_pcg_double(pcg))
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 3, 64, 1000, 39 * 1000 + 5, 123_457])
+def test_pcg64_skip_ahead_equals_drawing(k: int) -> None:
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        got = _skip_then_draw(rng, k)
+        assert got == rng.random(k + 1)[-1]
 
 
 EDGE_VARIANTS = {
