@@ -115,18 +115,10 @@ def bar_figure(
     else:
         ax.set_ylabel("decisions to the goal (successful runs)")
         ax.set_ylim(bottom=0)
-    if spec.hline is not None:
-        ax.axhline(spec.hline, color="gray", linestyle=":", linewidth=1)
-        if spec.hline_label:
-            ax.annotate(
-                spec.hline_label,
-                (len(rollouts) - 0.5, spec.hline),
-                textcoords="offset points",
-                xytext=(0, 3),
-                ha="right",
-                fontsize=8,
-                color="gray",
-            )
+    if spec.hline is not None:  # labelled in the legend: a label on the plot hides bars
+        ax.axhline(
+            spec.hline, color="gray", linestyle=":", linewidth=1, label=spec.hline_label or None
+        )
     variant = (
         "rollouts stop at dead ends" if spec.rollout_dead_ends else "rollouts ignore dead ends"
     )
