@@ -18,6 +18,14 @@ batch has, hence how many draws a step takes) and the same floating-point operat
 the same order. ``tests/sim/test_kernel.py`` and ``tests/plan/test_mc_kernel.py`` check it
 on every domain.
 
+Most of a chaining round's (rows x world rules) uniforms are never used (only firing rules
+with more than one outcome read theirs). For numpy's default bit generator, PCG64, the
+kernel therefore runs the generator itself on a copy of its 128-bit state, produces only
+the draws that are used and jumps over the others (an LCG advances by k steps in
+O(log k) multiplications), then writes the state back: the generator ends exactly where
+drawing every number would have left it. Other bit generators are drawn one by one
+through numba's ``Generator.random()``.
+
 Heuristic values are not computed here: the kernel leaves every row at the state where its
 rollout stopped and reports the discount reached (and, for the thesis's terminal rule, the
 step and discount at which each rollout ended), and :mod:`relplan.plan.mc` evaluates the
