@@ -7,9 +7,9 @@ from pathlib import Path
 
 import typer
 
+from relplan.atomic import atomic_write_text
 from relplan.cli.app import app, err, fail
 from relplan.cli.common import load_or_exit
-from relplan.interop.files import write_atomically
 from relplan.interop.pddl import ExportError, export_pddl
 
 
@@ -41,8 +41,8 @@ def export_pddl_command(
         raise fail(f"`{output}` is a file, not a folder", "give a folder for the two .pddl files")
     try:
         output.mkdir(parents=True, exist_ok=True)
-        write_atomically(output / "domain.pddl", exported.domain)
-        write_atomically(output / "problem.pddl", exported.problem)
+        atomic_write_text(output / "domain.pddl", exported.domain)
+        atomic_write_text(output / "problem.pddl", exported.problem)
     except OSError as exc:
         raise fail(f"cannot write into `{output}`: {exc.strerror}") from None
     for note in exported.notes:

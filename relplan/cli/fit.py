@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
+from relplan.atomic import atomic_file
 from relplan.cli.app import app, err, fail, out
-from relplan.learn.dataset import publish, read_dataset
+from relplan.learn.dataset import read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import parse_kind
 from relplan.learn.model import model_paths, save_model
@@ -96,14 +95,9 @@ def save_plot(fit: FitResult, path: Path, title: str) -> None:
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_file(path, "wb") as fh:
             fig.savefig(fh, format=path.suffix.lstrip(".").lower())
-        publish(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     finally:
         plt.close(fig)
 

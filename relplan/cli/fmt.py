@@ -2,37 +2,17 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import typer
 
+from relplan.atomic import atomic_write_text
 from relplan.cli.app import app, err, out
 from relplan.lang.ast import structure
 from relplan.lang.diagnostics import Diagnostic, RulesError, error, render
 from relplan.lang.format import comments_of, format_text
 from relplan.lang.load import read_source
 from relplan.lang.parse import parse_rules_file
-
-
-def write_atomically(path: Path, text: str) -> None:
-    """Write via a temporary file in the same directory, then rename over the original,
-    so a crash never leaves a half-written rules file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        try:
-            os.chmod(tmp, path.stat().st_mode & 0o7777)
-        except OSError:
-            pass
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def formatted(text: str, display: str) -> str:
@@ -104,7 +84,7 @@ def fmt(
         if check:
             out.print(f"would reformat {display}", markup=False)
         else:
-            write_atomically(path, new)
+            atomic_write_text(path, new)
             out.print(f"reformatted {display}", markup=False)
     if not stdout:
         unchanged = len(files) - len(changed) - len(failed)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
+from relplan.atomic import atomic_write_text
 from relplan.cli.app import app, err, out
-from relplan.interop.files import write_atomically
 from relplan.interop.rai import RaiImportError, convert_file
 from relplan.lang.diagnostics import render
 
@@ -43,7 +43,7 @@ def import_rai(
         err.print(f"error: the folder of `{output}` does not exist", markup=False)
         raise typer.Exit(1)
     try:
-        write_atomically(output, conv.text)
+        atomic_write_text(output, conv.text)
     except OSError as exc:
         err.print(f"error: cannot write `{output}`: {exc.strerror}", markup=False)
         raise typer.Exit(1) from None

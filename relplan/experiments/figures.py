@@ -24,6 +24,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from relplan.atomic import atomic_file  # noqa: E402
 from relplan.experiments.config import ExperimentConfig, FigureSpec  # noqa: E402
 
 FEATURE_COLORS = {"F": "tab:blue", "FF2": "tab:green", "FA": "tab:red", "FF2A": "goldenrod"}
@@ -59,9 +60,8 @@ def _save(fig: Any, out_dir: Path, name: str) -> list[Path]:
     paths = []
     for ext, meta in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
         path = out_dir / f"{name}.{ext}"
-        tmp = out_dir / f".{name}.tmp.{ext}"
-        fig.savefig(tmp, format=ext, dpi=120, metadata=meta, bbox_inches="tight")
-        tmp.replace(path)
+        with atomic_file(path, "wb") as fh:
+            fig.savefig(fh, format=ext, dpi=120, metadata=meta, bbox_inches="tight")
         paths.append(path)
     plt.close(fig)
     return paths

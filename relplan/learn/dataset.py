@@ -17,13 +17,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from relplan.atomic import publish, temporary_beside
 from relplan.ground.task import GroundTask
 from relplan.learn.errors import LearnError
 from relplan.sim import reference as R
@@ -257,15 +257,6 @@ def read_dataset(path: Path | str, *, allow_empty: bool = False) -> Dataset:
 # -- writing -------------------------------------------------------------------------------
 
 
-def publish(tmp: Path | str, path: Path | str) -> None:
-    """Rename a finished temp file over ``path``, with ordinary file permissions
-    (``mkstemp`` creates files readable by their owner only)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
-
-
 class DatasetWriter:
     """Writes records to a temp file next to ``path`` and renames it over ``path`` on close.
 
@@ -298,8 +289,7 @@ class DatasetWriter:
             old = self.path.read_bytes()
             if old and not old.endswith(b"\n"):
                 old += b"\n"
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=directory)
-        self._tmp = Path(tmp)
+        fd, self._tmp = temporary_beside(self.path)
         self._fh = os.fdopen(fd, "wb")
         self._fh.write(old)
         self._fh.flush()

@@ -15,15 +15,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from relplan.learn.dataset import publish
+from relplan.atomic import atomic_file, atomic_write_text
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind, FeatureSpace
 
@@ -141,26 +139,14 @@ def model_paths(path: Path | str) -> tuple[Path, Path]:
     return p.with_name(p.name + ".npz"), p.with_name(p.name + ".json")
 
 
-def _atomic_write(path: Path, write) -> None:  # noqa: ANN001 - a callable taking a binary file
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        publish(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_model(model: RidgeModel, path: Path | str) -> tuple[Path, Path]:
     npz, js = model_paths(path)
     if not npz.parent.is_dir():
         raise LearnError(f"{npz.parent}: no such directory", "create it first")
-    _atomic_write(npz, lambda fh: np.savez(fh, coef=model.coef))
+    with atomic_file(npz, "wb") as fh:
+        np.savez(fh, coef=model.coef)
     text = model.meta.model_dump_json(by_alias=True, indent=2) + "\n"
-    _atomic_write(js, lambda fh: fh.write(text.encode("utf-8")))
+    atomic_write_text(js, text)
     return npz, js
 
 
