@@ -92,10 +92,11 @@ def run(
         help="mc with --depth: a rollout that ends early keeps only the heuristic's value "
         "(thesis ch. 5).",
     ),
-    rollout_horizon: int | None = typer.Option(
+    rollout_horizon: str | None = typer.Option(
         None,
         "--rollout-horizon",
-        help="mc: decisions per rollout (default: the episode's remaining horizon).",
+        help="mc: decisions per rollout, or 'remaining' for what is left of the episode's "
+        "horizon (default: the task's horizon from the rollout's start, as in the thesis).",
     ),
     exploration: float = typer.Option(1.0, "--exploration", help="uct: UCB1 exploration constant."),
     wave: int | None = typer.Option(
@@ -159,7 +160,7 @@ def run(
             first_action=first_action.value,
             rollout_dead_ends=rollout_dead_ends,
             thesis_terminal=thesis_terminal,
-            rollout_horizon=rollout_horizon,
+            rollout_horizon=_rollout_horizon(rollout_horizon),
             exploration=exploration,
             wave=wave,
             engine=engine.value,
@@ -354,3 +355,15 @@ def _model_exists(model: Path) -> bool:
     from relplan.learn.model import model_paths
 
     return any(p.exists() for p in model_paths(model))
+
+
+def _rollout_horizon(text: str | None) -> int | str | None:
+    """`--rollout-horizon`: a whole number of decisions, or `remaining`."""
+    if text is None or text == "remaining":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise fail(
+            f"--rollout-horizon must be a whole number or 'remaining' (got {text!r})"
+        ) from None

@@ -34,6 +34,7 @@ from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind
 from relplan.learn.model import FORMAT_VERSION, RidgeModel, load_model, save_model
 from relplan.learn.train import fit_model
+from relplan.plan.mc import MCOptions
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,13 @@ class Recipe:
 
     def key(self) -> str:
         text = json.dumps(
-            {"recipe": asdict(self), "schema": SCHEMA_VERSION, "model": FORMAT_VERSION},
+            {
+                "recipe": asdict(self),
+                # the planner's defaults shape the data too: a change to them is a new key
+                "planner": asdict(MCOptions(rollouts=self.rollouts)),
+                "schema": SCHEMA_VERSION,
+                "model": FORMAT_VERSION,
+            },
             sort_keys=True,
         )
         return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -9,10 +9,12 @@ the argmax.
 
 Choices (see docs/planners.md):
 
-- Horizon: by default a rollout inherits the real episode's step counter, so it ends at
-  the same horizon the real episode would (the returns are those of the task actually
-  being solved). ``rollout_horizon=H`` instead gives every rollout H decisions from its
-  own start, as the thesis's C++ rollouts had (H = 100).
+- Horizon: by default every rollout gets the task's horizon counted from its own start,
+  as the thesis's C++ rollouts had (100 decisions on toolbox); ``rollout_horizon=H`` gives
+  it H decisions, and ``rollout_horizon="remaining"`` lets it inherit the real episode's
+  step counter, so it ends where the real episode would (the finite-horizon returns of
+  the task being solved, which late in an episode leaves the rollouts no time to find
+  the goal).
 - Ties between equal Q estimates go to a uniformly random action (drawn from the
   planner's generator, so still deterministic by seed); ``ties="first"`` takes the lowest
   decision index instead.
@@ -58,6 +60,7 @@ from relplan.sim.kernel import RolloutKernel, kernel_for
 # Compact the working batch once fewer than this fraction of its rows are still running:
 # stepping finished rows costs engine time, copying costs numpy time.
 _COMPACT_BELOW = 0.5
+REMAINING = "remaining"
 
 
 @dataclass(frozen=True)
@@ -67,13 +70,16 @@ class RolloutOptions:
     depth: int | None = None  # None: to the end of the episode; k: k steps, then the heuristic
     thesis_terminal: bool = False
     rollout_dead_ends: bool = True
-    rollout_horizon: int | None = None  # None: the real episode's remaining horizon
+    # None: the task's horizon from the rollout's start (the thesis); an int: that many
+    # decisions; "remaining": what is left of the real episode's horizon
+    rollout_horizon: int | Literal["remaining"] | None = None
 
     def __post_init__(self) -> None:
         if self.depth is not None and self.depth < 0:
             raise ValueError(f"depth must not be negative (got {self.depth})")
-        if self.rollout_horizon is not None and self.rollout_horizon < 1:
-            raise ValueError(f"rollout_horizon must be at least 1 (got {self.rollout_horizon})")
+        h = self.rollout_horizon
+        if h is not None and h != REMAINING and not (isinstance(h, int) and h >= 1):
+            raise ValueError(f"rollout_horizon must be at least 1 or {REMAINING!r} (got {h!r})")
 
 
 @dataclass(frozen=True)
@@ -128,9 +134,11 @@ class Rollouts:
     def start(self, row: BatchState, n: int) -> BatchState:
         """``n`` copies of the one-row ``row``, with the step counter set for the horizon."""
         batch = row.take(np.zeros(n, dtype=np.int64))
-        if self.options.rollout_horizon is not None:
-            # truncation happens at steps >= horizon: leave exactly rollout_horizon decisions
-            batch.steps[:] = self.task.options.horizon - self.options.rollout_horizon
+        h = self.options.rollout_horizon
+        if h != REMAINING:
+            # truncation happens at steps >= horizon: leave exactly h decisions
+            length = self.task.options.horizon if h is None else h
+            batch.steps[:] = self.task.options.horizon - length
         return batch
 
     def run(

@@ -199,3 +199,17 @@ def test_mc_beats_random_on_toolbox(toolbox):
     rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=4, seed=2)
     assert mc.success_rate > rnd.success_rate
     assert mc.mean_return > rnd.mean_return
+
+
+def test_rollouts_get_the_tasks_horizon_from_their_own_start_by_default(toolbox):
+    """The thesis's C++ rollouts ran 100 decisions from their start, wherever the real
+    episode was; ``rollout_horizon="remaining"`` continues the real episode's count."""
+    sim = make_simulator_for(toolbox)
+    late = sim.reset(1, np.random.default_rng(0))
+    late.steps[:] = toolbox.options.horizon - 3  # three decisions left in the real episode
+    default = Rollouts(sim, RolloutOptions()).start(late, 4)
+    remaining = Rollouts(sim, RolloutOptions(rollout_horizon="remaining")).start(late, 4)
+    assert (default.steps == 0).all()
+    assert (remaining.steps == toolbox.options.horizon - 3).all()
+    with pytest.raises(ValueError, match="remaining"):
+        RolloutOptions(rollout_horizon="rest")  # type: ignore[arg-type]
