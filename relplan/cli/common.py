@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 
 import typer
@@ -11,6 +12,13 @@ from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundingError, GroundTask, g
 from relplan.lang import ast as A
 from relplan.lang.diagnostics import render
 from relplan.lang.load import LoadResult, load_file
+
+
+class Format(StrEnum):
+    """The --format choice of every command that can print text or JSON."""
+
+    text = "text"
+    json = "json"
 
 
 def print_diagnostics(result: LoadResult, warnings: bool = True) -> None:

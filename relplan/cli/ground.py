@@ -4,20 +4,14 @@ from __future__ import annotations
 
 import json
 import time
-from enum import StrEnum
 from pathlib import Path
 
 import typer
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import load_or_exit
+from relplan.cli.common import Format, load_or_exit
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundingError, GroundTask, ground
 from relplan.lang.diagnostics import render
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 @app.command("ground")

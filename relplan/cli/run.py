@@ -11,7 +11,7 @@ import numpy as np
 import typer
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import ground_or_exit
+from relplan.cli.common import Format, ground_or_exit
 from relplan.ground.task import GroundTask
 from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
@@ -33,11 +33,6 @@ class Backup(StrEnum):
 class FirstAction(StrEnum):
     random = "random"
     round_robin = "round-robin"
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 class Engine(StrEnum):

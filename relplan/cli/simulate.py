@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import ground_or_exit
+from relplan.cli.common import Format, ground_or_exit
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask
 from relplan.lang.ast import NO_SPAN
 from relplan.lang.diagnostics import error, render
@@ -17,11 +17,6 @@ from relplan.lang.load import load_file
 from relplan.sim import SIMULATORS, make_simulator
 from relplan.sim.episodes import Episode, run_random_episodes, summary
 from relplan.sim.reference import ChainingError
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 class Policy(StrEnum):

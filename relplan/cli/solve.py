@@ -4,22 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
 import typer
 
 from relplan.cli.app import app, fail, out
-from relplan.cli.common import ground_or_exit
+from relplan.cli.common import Format, ground_or_exit
 from relplan.ground import DEFAULT_MAX_GROUNDINGS
 from relplan.plan.exact import DEFAULT_MAX_STATES, Solution, SolverError, Trajectory, solve
 from relplan.sim.reference import ChainingError
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 @app.command("solve")

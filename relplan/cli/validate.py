@@ -3,19 +3,13 @@
 from __future__ import annotations
 
 import json
-from enum import StrEnum
 from pathlib import Path
 
 import typer
 
 from relplan.cli.app import app, out
-from relplan.cli.common import print_diagnostics
+from relplan.cli.common import Format, print_diagnostics
 from relplan.lang.load import load_file
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 @app.command()
