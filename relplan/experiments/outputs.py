@@ -60,6 +60,18 @@ SUMMARY_COLUMNS = (
     "seconds_per_run",
 )
 
+# fits.csv and the summary.md fit table show the same columns
+FIT_COLUMNS = (
+    "fit",
+    "features",
+    "lambda",
+    "n_features",
+    "n_rows",
+    "chi_train",
+    "chi_test",
+    "seconds",
+)
+
 
 def _csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
     buf = io.StringIO()
@@ -235,19 +247,7 @@ def write_outputs(config: ExperimentConfig, result: ExperimentResult) -> list[di
         )
         atomic_write_text(
             out / "fits.csv",
-            _csv(
-                fit_rows(result),
-                (
-                    "fit",
-                    "features",
-                    "lambda",
-                    "n_features",
-                    "n_rows",
-                    "chi_train",
-                    "chi_test",
-                    "seconds",
-                ),
-            ),
+            _csv(fit_rows(result), FIT_COLUMNS),
         )
     md = [f"# {config.name}\n", f"{config.description}\n" if config.description else ""]
     if result.datasets:
@@ -261,19 +261,7 @@ def write_outputs(config: ExperimentConfig, result: ExperimentResult) -> list[di
     if result.fits:
         md += [
             "\n## Fits (chosen λ)\n\n",
-            markdown_table(
-                fit_rows(result),
-                (
-                    "fit",
-                    "features",
-                    "lambda",
-                    "n_features",
-                    "n_rows",
-                    "chi_train",
-                    "chi_test",
-                    "seconds",
-                ),
-            ),
+            markdown_table(fit_rows(result), FIT_COLUMNS),
         ]
     if summary:
         md += ["\n## Planning\n\n", markdown_table(summary, SUMMARY_MD_COLUMNS)]
