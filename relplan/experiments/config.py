@@ -27,18 +27,15 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from relplan.errors import RelplanError
+
 FeatureKind = Literal["F", "FF2", "FA", "FF2A"]
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 DEFAULT_LAMBDAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
 
-class ConfigError(Exception):
+class ConfigError(RelplanError):
     """A config file that cannot be used: ``message`` says what and where, ``hint`` how to fix."""
-
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
 
 
 class _Strict(BaseModel):

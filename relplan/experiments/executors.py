@@ -23,14 +23,13 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from typing import Any, Literal
 
+from relplan.errors import RelplanError
+
 ExecutorKind = Literal["serial", "local", "dask"]
 
 
-class ExecutorError(Exception):
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
+class ExecutorError(RelplanError):
+    pass
 
 
 class SerialExecutor(Executor):

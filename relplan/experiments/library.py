@@ -21,18 +21,14 @@ from typing import Any
 
 import numpy as np
 
+from relplan.errors import RelplanError
 from relplan.ground import ground
 from relplan.ground.task import GroundTask
 from relplan.lang.load import load_file
 
 
-class ExperimentTaskError(Exception):
+class ExperimentTaskError(RelplanError):
     """A task failed for a reason the user can fix (the message says which)."""
-
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
 
     def __reduce__(self) -> tuple[Any, ...]:  # keep both fields across process boundaries
         return (ExperimentTaskError, (self.message, self.hint))

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from relplan.errors import RelplanError
 from relplan.experiments import library
 from relplan.experiments.config import DatasetPart, ExperimentConfig, stable_hash
 from relplan.experiments.store import ResultStore, atomic_write_bytes, atomic_write_text
@@ -71,11 +72,8 @@ class _NoProgress:
         pass
 
 
-class ExperimentError(Exception):
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
+class ExperimentError(RelplanError):
+    pass
 
 
 @dataclass

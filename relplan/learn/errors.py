@@ -7,12 +7,8 @@ exits 1, library callers can catch it.
 
 from __future__ import annotations
 
+from relplan.errors import RelplanError
 
-class LearnError(Exception):
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
 
-    def __str__(self) -> str:
-        return self.message + (f" (hint: {self.hint})" if self.hint else "")
+class LearnError(RelplanError):
+    show_hint = True

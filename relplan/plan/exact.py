@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from relplan.errors import RelplanError
 from relplan.ground.task import GroundTask
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
@@ -45,16 +46,10 @@ TIMER_DIGITS = 9  # timers are compared after rounding to this many decimals (re
 TIE = 1e-9
 
 
-class SolverError(Exception):
+class SolverError(RelplanError):
     """The task cannot be solved as asked; ``hint`` says what to change."""
 
-    def __init__(self, message: str, hint: str = ""):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
-
-    def __str__(self) -> str:
-        return self.message if not self.hint else f"{self.message} (hint: {self.hint})"
+    show_hint = True
 
 
 class StateSpaceTooLarge(SolverError):

@@ -31,22 +31,17 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from relplan.errors import RelplanError
 from relplan.ground.task import GroundTask
 from relplan.sim.batch import BatchState
 
 ENTRY_POINT_GROUP = "relplan.heuristics"
 
 
-class HeuristicError(Exception):
+class HeuristicError(RelplanError):
     """A heuristic could not be built or evaluated; ``hint`` says how to fix it."""
 
-    def __init__(self, message: str, hint: str | None = None):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
-
-    def __str__(self) -> str:
-        return self.message if not self.hint else f"{self.message} (hint: {self.hint})"
+    show_hint = True
 
 
 @runtime_checkable
