@@ -2,18 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from relplan.ground import ground
-from relplan.lang.load import load_file, load_text
+from relplan.lang.load import load_text
 from relplan.plan.episode import RunSummary, episode_seeds, run_episode, run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.random_policy import RandomPlanner
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 
 # `step` walks a counter up; `stall` does nothing useful; WAIT off, so once the counter is
 # at its end nothing is applicable and the episode is stuck (unless the goal holds).
@@ -37,11 +33,6 @@ def counter():
     result = load_text(COUNTER, "counter.rules")
     assert result.ok, result.diagnostics
     return ground(result.domain)
-
-
-@pytest.fixture(scope="module")
-def toolbox():
-    return ground(load_file(DOMAINS / "toolbox.rules").domain)
 
 
 def test_episode_to_the_goal_with_discounted_return(counter):

@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from relplan.ground import ground
-from relplan.lang.load import load_file
 from relplan.plan import heuristic as H
 from relplan.plan.heuristic import (
     BUILTIN_HEURISTICS,
@@ -21,13 +19,6 @@ from relplan.plan.heuristic import (
     masked_max,
 )
 from relplan.plan.protocol import make_simulator_for
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-
-
-@pytest.fixture(scope="module")
-def toolbox():
-    return ground(load_file(DOMAINS / "toolbox.rules").domain)
 
 
 def test_builtins_are_listed_and_lazy():

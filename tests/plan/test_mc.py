@@ -2,53 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from relplan.ground import ground
-from relplan.lang.load import load_file, load_text
 from relplan.plan.episode import run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner, RolloutOptions, Rollouts, decision_from_returns
 from relplan.plan.protocol import argmax_ties, make_simulator_for, uniform_choice
 from relplan.plan.random_policy import RandomPlanner
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-
-# fix reaches the goal (return 10 - 1 = 9); smash is a dead end (-1 - 10 = -11); flip is a
-# fair coin that changes nothing that matters (-1 per flip).
-TINY = """
-domain choice
-types { item }
-objects { A : item }
-predicates { (done item) (broken item) (heads item) (tails item) }
-options { wait = off horizon = 6 }
-rewards { goal = 10 step_cost = 1 dead_end = 10 }
-DecisionRule fix { X: item { (done X)! (broken X)! } { (done X) } }
-DecisionRule smash { X: item { (done X)! (broken X)! } { (broken X) } }
-DecisionRule flip { X: item { (done X)! (broken X)! }
-  { (heads X) (tails X)! } { (tails X) (heads X)! } p=[.5 .5] }
-start { }
-goal { (done A) }
-deadend { X: item { (broken X) } }
-"""
-
-
-def tiny_task():
-    result = load_text(TINY, "tiny.rules")
-    assert result.ok, result.diagnostics
-    return ground(result.domain)
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    return tiny_task()
-
-
-@pytest.fixture(scope="module")
-def toolbox():
-    return ground(load_file(DOMAINS / "toolbox.rules").domain)
 
 
 class ConstHeuristic:
