@@ -165,7 +165,6 @@ class Rollouts:
         depth = opts.depth
         use_h = depth is not None and self.heuristic is not None
         alive = ~work.done
-        app: np.ndarray | None = None
         while alive.any() and (depth is None or t < depth):
             if alive.sum() < _COMPACT_BELOW * len(work):
                 keep = np.flatnonzero(alive)
@@ -200,7 +199,6 @@ class Rollouts:
             disc *= self.gamma
             t += 1
             alive = ~work.done
-            app = None
         if use_h and alive.any():
             assert self.heuristic is not None
             keep = np.flatnonzero(alive)
