@@ -7,29 +7,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testsupport import DOMAINS, load_task
+from testsupport import task_from_text as _task
 
-from relplan.ground import ground
 from relplan.ground.task import GroundTask
-from relplan.lang.load import load_file, load_text
 from relplan.plan.exact import Solution, StateSpaceTooLarge, solve
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
 from relplan.sim.outcomes import initial_distribution, successors
 
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-
-
-def _task(text: str) -> GroundTask:
-    result = load_text(text)
-    assert result.ok, [d.message for d in result.diagnostics]
-    assert result.domain is not None
-    return ground(result.domain, 10**6)
-
 
 def _domain(name: str) -> GroundTask:
-    result = load_file(DOMAINS / name)
-    assert result.domain is not None
-    return ground(result.domain, 10**7)
+    return load_task(DOMAINS / name)
 
 
 def _start(task: GroundTask) -> R.State:

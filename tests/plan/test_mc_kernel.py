@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testsupport import DOMAINS, domain_task, whole_tasks
 
-from relplan.ground import GroundTask, ground
-from relplan.lang.load import load_file
+from relplan.ground import GroundTask
 from relplan.plan.episode import run_episode
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 from relplan.plan.mc import MCOptions, MCPlanner
@@ -20,19 +20,8 @@ from relplan.sim.batch import BatchState
 # the comparisons need numba; the fallback test below runs without it
 needs_numba = pytest.mark.skipif(not K.HAVE_NUMBA, reason="numba is not installed")
 
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-WHOLE = sorted(
-    p for p in DOMAINS.rglob("*.rules") if "lib" not in p.relative_to(DOMAINS).parts[:-1]
-)
-_TASKS: dict[Path, GroundTask] = {}
-
-
-def task_of(path: Path) -> GroundTask:
-    if path not in _TASKS:
-        result = load_file(path)
-        assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-        _TASKS[path] = ground(result.domain)
-    return _TASKS[path]
+WHOLE = whole_tasks()
+task_of = domain_task
 
 
 class StateHeuristic:

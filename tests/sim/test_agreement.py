@@ -7,29 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testsupport import DOMAINS, load_task, whole_tasks
 
-from relplan.ground import GroundTask, ground
-from relplan.lang.load import load_file, load_text
+from relplan.ground import GroundTask
 from relplan.sim.batch import BatchState, RecordingDraws, ReferenceBatch, RngBatchDraws
 from relplan.sim.engine import FastEngine
 from relplan.sim.episodes import random_decisions
 
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
-
-
-def whole_tasks() -> list[Path]:
-    """Every `domains/**/*.rules` that is a whole task (shared fragments in `lib/` aside)."""
-    return sorted(
-        p for p in DOMAINS.rglob("*.rules") if "lib" not in p.relative_to(DOMAINS).parts[:-1]
-    )
-
-
-def load_task(path: Path, text: str | None = None) -> GroundTask:
-    result = load_file(path) if text is None else load_text(text, name=str(path))
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    return ground(result.domain)
 
 
 class Replay:

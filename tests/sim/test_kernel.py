@@ -12,8 +12,8 @@ import pytest
 
 pytest.importorskip("numba")
 
-from relplan.ground import GroundTask, ground  # noqa: E402
-from relplan.lang.load import load_file, load_text  # noqa: E402
+from testsupport import DOMAINS, load_task, whole_tasks  # noqa: E402
+
 from relplan.plan.mc import RolloutOptions, Rollouts, rollout_task  # noqa: E402
 from relplan.plan.protocol import uniform_choice  # noqa: E402
 from relplan.sim.batch import BatchState  # noqa: E402
@@ -31,21 +31,8 @@ from relplan.sim.kernel import (  # noqa: E402
 from relplan.sim.reference import ChainingError  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-DOMAINS = HERE.parents[1] / "domains"
 EDGE = HERE / "fixtures" / "edge-cases.rules"
 FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
-
-
-def whole_tasks() -> list[Path]:
-    return sorted(
-        p for p in DOMAINS.rglob("*.rules") if "lib" not in p.relative_to(DOMAINS).parts[:-1]
-    )
-
-
-def load_task(path: Path, text: str | None = None) -> GroundTask:
-    result = load_file(path) if text is None else load_text(text, name=str(path))
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    return ground(result.domain)
 
 
 def _random_domains():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from testsupport import DOMAINS, load_task
+from testsupport import task_from_text as _task
 
-from relplan.ground import ground
 from relplan.ground.task import GroundTask
-from relplan.lang.load import load_file, load_text
 from relplan.sim import reference as R
 from relplan.sim.outcomes import (
     from_mask,
@@ -23,23 +23,12 @@ from relplan.sim.outcomes import (
     to_mask,
 )
 
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-
 # Every corner of the chaining semantics in one small task (see the file's comment).
 COINS = (Path(__file__).resolve().parent / "data" / "coins.rules").read_text("utf-8")
 
 
-def _task(text: str) -> GroundTask:
-    result = load_text(text)
-    assert result.ok, [d.message for d in result.diagnostics]
-    assert result.domain is not None
-    return ground(result.domain, 10**6)
-
-
 def _domain_task(name: str) -> GroundTask:
-    result = load_file(DOMAINS / name)
-    assert result.domain is not None
-    return ground(result.domain, 10**7)
+    return load_task(DOMAINS / name)
 
 
 def _random_states(task: GroundTask, rng: np.random.Generator, n: int) -> list[R.State]:
