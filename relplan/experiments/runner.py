@@ -120,7 +120,9 @@ def _run_tasks(
             if not pending:
                 return
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in finished:
+            # in submission order, not the set's: the serial executor's files are then
+            # the same from run to run, line for line
+            for f in [f for f in pending if f in finished]:
                 key = pending.pop(f)
                 try:
                     row = f.result()
@@ -310,13 +312,21 @@ class Runner:
                 if f"data:{name}/part{p}/episode{i}" not in store
             ]
         assert part.states is not None
+        mine = [r for r in store.rows.values() if r.get("dataset") == name and r.get("part") == p]
+        # A missing episode before episodes already collected (an interrupted run): fill
+        # that hole alone first, so the rest is planned with its true size, not a guess.
+        last = max((r["episode"] for r in mine), default=-1)
+        have = 0
+        for i in range(last):
+            row = store.rows.get(f"data:{name}/part{p}/episode{i}")
+            if have >= part.states:
+                break
+            if row is None:
+                return [self._episode_task(name, p, part, i)]
+            have += row["states"]
         # Walk the episodes in order: finished ones count their states, missing ones the
         # mean so far (or a first guess), until the part would have enough.
-        sizes = [
-            r["states"]
-            for r in store.rows.values()
-            if r.get("dataset") == name and r.get("part") == p
-        ]
+        sizes = [r["states"] for r in mine]
         per = max(1.0, sum(sizes) / len(sizes)) if sizes else float(_FIRST_GUESS_STATES)
         have, expected, i = 0, 0.0, 0
         tasks = []

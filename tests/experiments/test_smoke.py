@@ -135,3 +135,30 @@ def test_config_change_recomputes_only_what_it_changes(serial: Path, tmp_path: P
     new = _numbers(out)
     assert res.result.timing["planning"].computed == len(new) - len(old)
     assert {k: new[k] for k in old} == old
+
+
+def test_resume_fills_a_hole_in_a_states_part_exactly(serial: Path, tmp_path: Path) -> None:
+    """Regression: with the first episode of a `states = N` part missing and a later one
+    kept, the rerun used to guess the hole's size and collect extra episodes; it must
+    collect just the hole."""
+    out = tmp_path / "hole"
+    shutil.copytree(serial, out)
+    ep = (out / "episodes.jsonl").read_text().splitlines(keepends=True)
+    hole = [x for x in ep if json.loads(x)["key"] == "data:train/part0/episode0"]
+    assert hole and any(json.loads(x)["key"] == "data:train/part0/episode1" for x in ep)
+    (out / "episodes.jsonl").write_text("".join(x for x in ep if x not in hole))
+    res = run_experiment(SMOKE, out, executor="serial", figures=False)
+    assert res.result.timing["datasets"].computed == 1
+    assert (out / "datasets" / "train.jsonl").read_text() == (
+        serial / "datasets" / "train.jsonl"
+    ).read_text()
+    assert _numbers(out) == _numbers(serial)
+
+
+def test_serial_files_are_the_same_line_for_line(serial: Path, tmp_path: Path) -> None:
+    """Regression: results were appended in the order of a set of futures."""
+    out = tmp_path / "again"
+    run_experiment(SMOKE, out, executor="serial", figures=False)
+    for name in ("episodes.jsonl", "runs.jsonl", "fits.jsonl"):
+        keys = [json.loads(x)["key"] for x in (out / name).read_text().splitlines()]
+        assert keys == [json.loads(x)["key"] for x in (serial / name).read_text().splitlines()]
