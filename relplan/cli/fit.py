@@ -108,7 +108,11 @@ def fit_command(
         ..., help="Training dataset (JSON Lines from `relplan collect`).", show_default=False
     ),
     features: str = typer.Option(
-        ..., "--features", "-f", help="F, FF2, FA or FF2A.", show_default=False
+        ...,
+        "--features",
+        "-f",
+        help="F, FF2, FA, FF2A or FxA (facts × action, beyond the thesis).",
+        show_default=False,
     ),
     output: Path = typer.Option(
         ...,

@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from relplan.errors import RelplanError
 
-FeatureKind = Literal["F", "FF2", "FA", "FF2A"]
+FeatureKind = Literal["F", "FF2", "FA", "FF2A", "FxA"]
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 DEFAULT_LAMBDAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 

@@ -27,7 +27,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 from relplan.atomic import atomic_file  # noqa: E402
 from relplan.experiments.config import ExperimentConfig, FigureSpec  # noqa: E402
 
-FEATURE_COLORS = {"F": "tab:blue", "FF2": "tab:green", "FA": "tab:red", "FF2A": "goldenrod"}
+FEATURE_COLORS = {
+    "F": "tab:blue",
+    "FF2": "tab:green",
+    "FA": "tab:red",
+    "FF2A": "goldenrod",
+    "FxA": "tab:purple",
+}
 PLANNER_PALETTE = ("tab:green", "tab:blue", "tab:red", "tab:purple", "tab:orange", "tab:brown")
 
 

@@ -12,6 +12,14 @@ Columns, for a fact list of length n and an action list of length m:
     FF2   n + n(n-1)/2   F, then one bit per unordered pair {i, j}, i < j, of distinct facts
     FA    n + m      F, then one bit for the action (rows are state-action pairs)
     FF2A  FF2 + m    FF2, then the action bit
+    FxA   n + m + nm F, the action bit, then the fact bits again in the action's own block
+                     (column n + m + a·n + i is "fact i holds and the action is a")
+
+FxA is not in the thesis. FA adds one constant per action, the same in every state, so it
+cannot say "fetching a screw is fatal when another arm already holds one"; on toolbox such
+state-dependent action values are most of the Q targets' variance. FxA's interaction block
+gives every action its own linear model over the facts, and the shared F part (ridge
+shrinks each action's block towards it) lets actions with few rows borrow from the rest.
 
 The thesis used all n² ordered pairs (81 + 81² = 6642 columns for FF2); the distinct
 unordered pairs carry the same information without duplicated columns (a pair {i, i} is
@@ -36,6 +44,7 @@ class FeatureKind(StrEnum):
     FF2 = "FF2"
     FA = "FA"
     FF2A = "FF2A"
+    FxA = "FxA"
 
     @property
     def pairs(self) -> bool:
@@ -44,7 +53,12 @@ class FeatureKind(StrEnum):
     @property
     def actions(self) -> bool:
         """Rows are state-action pairs and the target is Q (else states and V)."""
-        return self in (FeatureKind.FA, FeatureKind.FF2A)
+        return self in (FeatureKind.FA, FeatureKind.FF2A, FeatureKind.FxA)
+
+    @property
+    def interactions(self) -> bool:
+        """Fact bits repeated in a block per action (FxA)."""
+        return self is FeatureKind.FxA
 
     @property
     def target(self) -> str:
@@ -55,7 +69,10 @@ def parse_kind(text: str) -> FeatureKind:
     for k in FeatureKind:
         if k.value.lower() == text.strip().lower():
             return k
-    raise LearnError(f"unknown feature kind {text!r}", "use one of F, FF2, FA, FF2A")
+    raise LearnError(f"unknown feature kind {text!r}", f"use one of {KIND_NAMES}")
+
+
+KIND_NAMES = ", ".join(k.value for k in FeatureKind)
 
 
 def pair_index(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
@@ -108,12 +125,21 @@ class FeatureSpace:
         return len(self.actions) if self.kind.actions else 0
 
     @property
+    def n_interactions(self) -> int:
+        return self.n_facts * len(self.actions) if self.kind.interactions else 0
+
+    @property
     def n_features(self) -> int:
-        return self.n_facts + self.n_pairs + self.n_action_columns
+        return self.n_facts + self.n_pairs + self.n_action_columns + self.n_interactions
 
     @property
     def action_offset(self) -> int:
         return self.n_facts + self.n_pairs
+
+    @property
+    def interaction_offset(self) -> int:
+        """Column of (fact 0, action 0) in FxA's interaction block."""
+        return self.action_offset + self.n_action_columns
 
     def column_name(self, c: int) -> str:
         n = self.n_facts
@@ -128,7 +154,10 @@ class FeatureSpace:
                 k -= n - i - 1
                 i += 1
             return f"{self.facts[i]} & {self.facts[i + 1 + k]}"
-        return f"action {self.actions[c - self.action_offset]}"
+        if c < self.interaction_offset:
+            return f"action {self.actions[c - self.action_offset]}"
+        a, i = divmod(c - self.interaction_offset, n)
+        return f"{self.facts[i]} & action {self.actions[a]}"
 
     # -- encoding ---------------------------------------------------------------------------
 
@@ -172,19 +201,24 @@ class FeatureSpace:
     def state_action_rows(
         self, records: Sequence[StateRecord], pairs: Sequence[tuple[int, str]]
     ) -> sp.csr_matrix:
-        """One row per (record index, action) pair: state bits plus the action's bit."""
-        state_cols = [self._state_columns(self.fact_ids(r)) for r in records]
+        """One row per (record index, action) pair: state bits plus the action's bit (and,
+        for FxA, the state's fact bits in the action's block)."""
+        fact_ids = [self.fact_ids(r) for r in records]
+        state_cols = [self._state_columns(ids) for ids in fact_ids]
         cols = []
         for ri, action in pairs:
             c = state_cols[ri]
             a = self.action_id(action)
             if a >= 0 and self.kind.actions:
-                c = np.append(c, self.action_offset + a)
+                extra = [np.array([self.action_offset + a])]
+                if self.kind.interactions:
+                    extra.append(self.interaction_offset + a * self.n_facts + fact_ids[ri])
+                c = np.concatenate([c, *extra])
             cols.append(c)
         return _csr(cols, self.n_features)
 
     def design(self, records: Sequence[StateRecord], *, what: str = "data") -> Design:
-        """X and y for a fit or a test: V rows (F, FF2) or Q rows (FA, FF2A).
+        """X and y for a fit or a test: V rows (F, FF2) or Q rows (FA, FF2A, FxA).
 
         States without any rollout (final states: the episode ended there) have no target
         and give no row; their facts still count for the fact list.

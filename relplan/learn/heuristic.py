@@ -1,4 +1,4 @@
-"""The ``ridge-F``, ``ridge-FF2``, ``ridge-FA`` and ``ridge-FF2A`` heuristics.
+"""The ``ridge-F``, ``ridge-FF2``, ``ridge-FA``, ``ridge-FF2A`` and ``ridge-FxA`` heuristics.
 
 A :class:`RidgeHeuristic` binds a :class:`~relplan.learn.model.RidgeModel` to a grounded
 task once, at construction: every engine fact id is mapped to its fact-list column (the
@@ -10,6 +10,10 @@ matrix product per batch:
     V̂(s)    = b + x·w + w_dec[last]                          (F)
     V̂(s)    = b + z·w + Σ_{i<j} z_i z_j W_ij                 (FF2, z = facts + last decision)
     Q̂(s, a) = V-part(s) + w_act[a]                            (FA, FF2A)
+    Q̂(s, a) = V-part(s) + w_act[a] + z·M[:, a]               (FxA, M the per-action blocks)
+
+FxA's M is kept only for the decisions whose action the model knows (the others have no
+block), so its size is bounded by the model, not by the task's decision count.
 
 Done rows are worth 0 (the protocol's convention: values are *future* returns).
 
@@ -65,6 +69,18 @@ class RidgeHeuristic:
             self.known_actions = ok
         else:
             self.known_actions = np.zeros(task.n_decisions, dtype=bool)
+        # FxA: row e of M_fact / M_dec is engine fact e / decision fact d+1, column j the
+        # j-th known decision; the leading zero row of M_dec is "no decision yet"
+        self._int_cols = np.zeros(0, dtype=np.int64)
+        self.M_fact = self.M_dec = None
+        if kind.interactions:
+            cols = np.flatnonzero(self.known_actions)
+            base = space.interaction_offset + act[cols] * n
+            self._int_cols = cols
+            self.M_fact = _gather_block(coef, self._fact_pos, base)
+            self.M_dec = np.vstack(
+                [np.zeros((1, len(cols))), _gather_block(coef, self._dec_pos, base)]
+            )
         self.W: np.ndarray | None = None
         if kind.pairs:
             # strictly upper-triangular pair weights over [engine facts, decision facts]
@@ -102,6 +118,8 @@ class RidgeHeuristic:
         if self.kind == "state":
             raise NotImplementedError(f"{self.name} estimates state values only (V̂, not Q̂)")
         q = self._base(bs)[:, None] + self.w_act[None, :]
+        if self.M_fact is not None and len(self._int_cols):
+            q[:, self._int_cols] += bs.facts @ self.M_fact + self.M_dec[bs.last + 1]
         return np.where(applicable & ~bs.done[:, None], q, -np.inf)
 
 
@@ -112,13 +130,22 @@ def _gather(coef: np.ndarray, pos: np.ndarray) -> np.ndarray:
     return out
 
 
+def _gather_block(coef: np.ndarray, pos: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """``out[e, j] = coef[base[j] + pos[e]]`` where ``pos[e] >= 0``, else 0."""
+    out = np.zeros((len(pos), len(base)))
+    ok = np.flatnonzero(pos >= 0)
+    out[ok] = coef[base[None, :] + pos[ok, None]]
+    return out
+
+
 # -- the factory -----------------------------------------------------------------------------
 
 
 def kind_of(name: str) -> FeatureKind:
     if not name.startswith("ridge-"):
         raise HeuristicError(
-            f"{name!r} is not a ridge heuristic", "use ridge-F, ridge-FF2, ridge-FA or ridge-FF2A"
+            f"{name!r} is not a ridge heuristic",
+            "use " + ", ".join(f"ridge-{k.value}" for k in FeatureKind),
         )
     try:
         return parse_kind(name.removeprefix("ridge-"))

@@ -84,6 +84,7 @@ BUILTIN_HEURISTICS: dict[str, str] = {
     "ridge-FF2": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FA": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FF2A": "relplan.learn.heuristic:make_ridge_heuristic",
+    "ridge-FxA": "relplan.learn.heuristic:make_ridge_heuristic",
 }
 
 

@@ -30,7 +30,7 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return train, test
 
 
-@pytest.mark.parametrize("kind", ["F", "FF2", "FA", "FF2A"])
+@pytest.mark.parametrize("kind", ["F", "FF2", "FA", "FF2A", "FxA"])
 def test_fit_prints_the_chi_table_and_writes_the_model(tmp_path: Path, data, kind: str) -> None:
     train, test = data
     base = tmp_path / f"m-{kind}"

@@ -125,6 +125,26 @@ def test_ff2a_is_ff2_plus_actions() -> None:
     assert X[3, ff2a.action_offset + 2] == 1
 
 
+def test_fxa_repeats_the_fact_bits_in_the_action_block() -> None:
+    recs = thesis_records()
+    fa = FeatureSpace.from_records("FA", recs)
+    fxa = FeatureSpace.from_records("FxA", recs)
+    n, m = fxa.n_facts, len(fxa.actions)
+    assert fxa.n_features == n + m + n * m and fxa.interaction_offset == n + m
+    X = fxa.design(recs).X.toarray()
+    assert (X[:, : n + m] == fa.design(recs).X.toarray()).all()  # FA is FxA's first part
+    acts = [[1, 0, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1], [1, 0, 0]]
+    for row, onehot in enumerate(acts):
+        a = onehot.index(1)
+        block = X[row, n + m :].reshape(m, n)
+        assert (block[a] == X[row, :n]).all()  # the state's facts, in the action's block
+        assert block[[b for b in range(m) if b != a]].sum() == 0  # nothing in the others
+    first = fxa.facts[0]
+    assert fxa.column_name(n + m + 2 * n) == f"{first} & action {fxa.actions[2]}"
+    assert fxa.column_name(n + 1) == f"action {fxa.actions[1]}"
+    assert parse_kind("fxa") is FeatureKind.FxA and FeatureKind.FxA.target == "Q"
+
+
 def test_v_targets_are_max_over_actions_and_final_states_give_no_row() -> None:
     recs = thesis_records() + [
         state(START, [], step=3),
