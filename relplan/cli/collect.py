@@ -47,6 +47,13 @@ def collect_command(
     ),
     seed: int = typer.Option(0, "--seed", "-s", help="Random seed (episode i uses (seed, i))."),
     append: bool = typer.Option(False, "--append", help="Add to OUT instead of replacing it."),
+    twin: bool = typer.Option(
+        False,
+        "--twin",
+        help="Plan every state a second time with independent random numbers and record "
+        "each action's best return there (twin estimates: `relplan fit` prints the targets' "
+        "noise floor from them). Takes about twice as long; the other fields are unchanged.",
+    ),
     engine: str = typer.Option(
         "auto", "--engine", help="Simulator: auto, fast, numba or reference."
     ),
@@ -71,7 +78,7 @@ def collect_command(
     stats = CollectStats()
     interrupted = False
     progress = Progress(
-        TextColumn("collect"),
+        TextColumn("collect (with twins)" if twin else "collect"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("episodes · {task.fields[records]} states · {task.fields[ends]}"),
@@ -109,6 +116,7 @@ def collect_command(
                     on_step=on_step,
                     on_episode=on_episode,
                     stats=stats,
+                    twin=twin,
                 )
             except KeyboardInterrupt:
                 interrupted = True
@@ -123,7 +131,9 @@ def collect_command(
         f"{output}: {what} {writer.count} states from {stats.episodes} complete episode(s)"
         + (f" ({total} in the file)" if writer.existing else "")
         + f"; {stats.successes} reached the goal, {stats.dead_ends} a dead end, "
-        f"{stats.explored} random action(s); {dt:.1f} s",
+        f"{stats.explored} random action(s)"
+        + (f"; twin estimates for {stats.twins} states" if twin else "")
+        + f"; {dt:.1f} s",
         markup=False,
     )
     if interrupted:

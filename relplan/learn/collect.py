@@ -7,6 +7,13 @@ the state where an episode ends is recorded too, with its end flags and no actio
 instead of the planner's (the thesis's "new training data", which reach dead ends); the
 episode still ends at the first dead end.
 
+With ``twin`` a second ``mc`` planner with the same options evaluates every recorded
+state again, after the first one decided, with a generator of its own (see
+:func:`twin_generator`); each action's best return in that evaluation is its ``twin``. The
+twin evaluations draw from none of the episode's streams, so the records are the same with
+and without them, ``twin`` values aside. They cost one more planning call per step: about
+twice the collection time.
+
 Records go to the writer as soon as they exist, so an interrupted collection keeps every
 completed record.
 """
@@ -22,7 +29,12 @@ from relplan.ground.task import GroundTask
 from relplan.learn.dataset import DatasetWriter, StateRecord, make_record
 from relplan.plan.episode import EpisodeResult, StepRecord, run_episode
 from relplan.plan.mc import MCOptions, MCPlanner
-from relplan.plan.protocol import make_simulator_for
+from relplan.plan.protocol import Decision, make_simulator_for
+from relplan.sim.batch import Simulator
+
+# run_episode splits SeedSequence([seed, episode]) into children 0, 1, 2 (world, planner,
+# exploration); the twin planner takes child 3, a stream independent of those three.
+_TWIN_SPAWN_KEY = 3
 
 
 @dataclass
@@ -33,14 +45,59 @@ class CollectStats:
     dead_ends: int = 0
     truncated: int = 0
     explored: int = 0
+    twins: int = 0  # states evaluated a second time (with twin=True)
 
 
-def step_record(task: GroundTask, episode: int, rec: StepRecord) -> StateRecord:
+def twin_generator(seed: int, episode: int) -> np.random.Generator:
+    """The twin planner's generator for episode ``(seed, episode)``.
+
+    Derived from the same ``SeedSequence([seed, episode])`` as the episode's own streams
+    (:func:`relplan.plan.episode.episode_seeds`) but as another child, so it is fixed by
+    ``(seed, episode)`` and draws nothing from the world, planner or exploration streams."""
+    return np.random.default_rng(
+        np.random.SeedSequence([seed, episode], spawn_key=(_TWIN_SPAWN_KEY,))
+    )
+
+
+class TwinEvaluator:
+    """A second planner, identical to the collecting one, that evaluates each state again.
+
+    ``start(seed, episode)`` before an episode; then ``evaluate(state)`` for each recorded
+    step, in step order (the generator carries on from one step to the next)."""
+
+    def __init__(
+        self,
+        task: GroundTask,
+        options: MCOptions,
+        *,
+        engine: str = "auto",
+        simulator: Simulator | None = None,
+    ):
+        # its own planner instance: nothing the first planner keeps can leak into the twin
+        self.planner = MCPlanner(task, options, engine=engine, simulator=simulator)
+        self._rng: np.random.Generator | None = None
+
+    def start(self, seed: int, episode: int) -> None:
+        self._rng = twin_generator(seed, episode)
+
+    def evaluate(self, rec: StepRecord) -> Decision:
+        if self._rng is None:
+            raise RuntimeError("TwinEvaluator.start(seed, episode) was not called")
+        return self.planner.plan(rec.state, self._rng)
+
+
+def step_record(
+    task: GroundTask, episode: int, rec: StepRecord, twin: Decision | None = None
+) -> StateRecord:
+    """The record of one decision step; ``twin`` is the second evaluation of its state."""
     d = rec.decision
-    actions = [
-        (int(a), _num(d.best[a]), _num(d.mean[a]), int(d.visits[a]))
-        for a in np.flatnonzero(d.applicable)
-    ]
+    applicable = np.flatnonzero(d.applicable)
+    actions = [(int(a), _num(d.best[a]), _num(d.mean[a]), int(d.visits[a])) for a in applicable]
+    twins = None
+    if twin is not None:
+        if not np.array_equal(twin.applicable, d.applicable):
+            raise RuntimeError("the twin evaluation saw other applicable actions than the planner")
+        twins = [_num(twin.best[a]) if twin.visits[a] > 0 else None for a in applicable]
     return make_record(
         task,
         rec.state,
@@ -52,6 +109,7 @@ def step_record(task: GroundTask, episode: int, rec: StepRecord) -> StateRecord:
         actions=actions,
         taken=rec.action,
         explored=rec.explored,
+        twins=twins,
     )
 
 
@@ -86,24 +144,35 @@ def collect(
     on_step: Callable[[CollectStats], None] | None = None,
     on_episode: Callable[[CollectStats, EpisodeResult], None] | None = None,
     stats: CollectStats | None = None,
+    twin: bool = False,
 ) -> CollectStats:
     """Run ``episodes`` mc episodes and write a record per visited state.
 
     Episode ``first_episode + i`` is seeded by ``(seed, first_episode + i)``, so appending
     to a file continues its numbering with fresh episodes. ``stats`` (updated in place) lets a
-    caller that is interrupted see how far the collection got.
+    caller that is interrupted see how far the collection got. With ``twin`` every step's
+    state is evaluated a second time (see the module docstring; final states have no
+    actions and get no twin).
     """
     opts = options or MCOptions(rollouts=rollouts)
     planner = MCPlanner(task, opts, engine=engine)
     world = make_simulator_for(task, engine)
+    # the same options and rollout simulator: an identical planner, independent draws
+    twins = (
+        TwinEvaluator(task, opts, engine=engine, simulator=planner.rollouts.sim) if twin else None
+    )
     stats = stats if stats is not None else CollectStats()
     for i in range(episodes):
         ep = first_episode + i
+        if twins is not None:
+            twins.start(seed, ep)
 
         def _step(t: GroundTask, rec: StepRecord, ep: int = ep) -> None:
-            writer.write(step_record(t, ep, rec))
+            second = twins.evaluate(rec) if twins is not None else None
+            writer.write(step_record(t, ep, rec, second))
             stats.records += 1
             stats.explored += rec.explored
+            stats.twins += second is not None
             if on_step is not None:
                 on_step(stats)
 

@@ -5,6 +5,8 @@ as canonical strings, running activities with their remaining duration
 (``(grasping A1 Handle)=0.5``), the last decision as a fact
 (``decision(activate_grasping A1 Handle)``), the end flags, and every action possible in
 the state with the best and mean return its rollouts found and how many there were.
+Data collected with ``--twin`` also give each action its ``twin``: the best return of a
+second, independent evaluation of the same state (see :mod:`relplan.learn.noise`).
 
 Reading validates every line and names ``file:line`` for a bad one. Writing goes to a
 temporary file in the target's directory that replaces the target when the writer is
@@ -21,7 +23,16 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from relplan.atomic import publish, temporary_beside
 from relplan.ground.task import GroundTask
@@ -41,6 +52,10 @@ class ActionRecord(BaseModel):
     best: float | None  # the max return over the rollouts that started with it; None if none did
     mean: float | None  # their mean return; None if no rollout started with it
     rollouts: int = Field(ge=0)
+    # The best return of the action in a second, independent evaluation of the state by an
+    # identical planner (`collect --twin`); None if that evaluation gave it no rollout, or
+    # if the data have no twins. Independent of `rollouts`: either evaluation may miss it.
+    twin: float | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> ActionRecord:
@@ -48,10 +63,20 @@ class ActionRecord(BaseModel):
             raise ValueError("an action with 0 rollouts has no best/mean return (use null)")
         if self.rollouts > 0 and (self.best is None or self.mean is None):
             raise ValueError("an action with rollouts needs numeric best and mean returns")
-        for v in (self.best, self.mean):
+        for v in (self.best, self.mean, self.twin):
             if v is not None and not math.isfinite(v):
                 raise ValueError("returns must be finite numbers")
         return self
+
+    @model_serializer(mode="wrap")
+    def _omit_missing_twin(self, handler: SerializerFunctionWrapHandler) -> dict[str, object]:
+        # A missing twin is left out rather than written as null: data collected without
+        # --twin stay byte for byte what they were before the field existed (and readable
+        # by a relplan that predates it).
+        data: dict[str, object] = handler(self)
+        if self.twin is None:
+            data.pop("twin", None)
+        return data
 
 
 class StateRecord(BaseModel):
@@ -100,6 +125,14 @@ class StateRecord(BaseModel):
         best = [a.best for a in self.actions if a.best is not None]
         return max(best) if best else None
 
+    @property
+    def has_twins(self) -> bool:
+        """The state was evaluated a second time (``collect --twin``): some action has a twin.
+
+        A twin evaluation spends at least one rollout, so a twinned state with actions
+        always has a twin somewhere; final states (no actions) never have twins."""
+        return any(a.twin is not None for a in self.actions)
+
 
 def fact_key(text: str) -> str:
     """A fact's text without its duration: ``(grasping A1 Handle)=0.5`` -> ``(grasping A1 Handle)``.
@@ -135,17 +168,25 @@ def make_record(
     actions: Sequence[tuple[int, float | None, float | None, int]] = (),
     taken: int | None = None,
     explored: bool = False,
+    twins: Sequence[float | None] | None = None,
 ) -> StateRecord:
-    """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts)."""
+    """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts).
+
+    ``twins``, if given, holds one twin estimate per entry of ``actions`` (None where the
+    second evaluation gave the action no rollout)."""
+    if twins is not None and len(twins) != len(actions):
+        raise ValueError(f"{len(twins)} twin estimates for {len(actions)} actions")
     recs = []
-    for d, best, mean, n in actions:
+    for i, (d, best, mean, n) in enumerate(actions):
         n = int(n)
+        twin = None if twins is None else twins[i]
         recs.append(
             ActionRecord(
                 action=task.decisions[d].name,
                 best=None if n == 0 or best is None else float(best),
                 mean=None if n == 0 or mean is None else float(mean),
                 rollouts=n,
+                twin=None if twin is None else float(twin),
             )
         )
     return StateRecord(

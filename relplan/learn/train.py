@@ -12,6 +12,7 @@ from relplan.learn.dataset import Dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import Design, FeatureKind, FeatureSpace
 from relplan.learn.model import RidgeModel, TrainingInfo
+from relplan.learn.noise import NoiseFloor, noise_floor
 from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult, fit_ridge
 
 
@@ -22,6 +23,9 @@ class TrainResult:
     space: FeatureSpace
     train: Design
     test: Design | None
+    # the test set's (without one, the training set's) noise floor against the training σ²;
+    # None when those data have no twin estimates (`collect --twin`)
+    noise_floor: NoiseFloor | None = None
 
 
 def fit_model(
@@ -97,7 +101,14 @@ def fit_model(
         problem=first.problem,
         training=info,
     )
-    return TrainResult(model, fit, space, d_train, d_test)
+    floor_data = test if test is not None else train
+    floor = None
+    if any(r.has_twins for r in floor_data.records):
+        try:
+            floor = noise_floor(floor_data.records, "Q" if kind.actions else "V", sigma2=fit.sigma2)
+        except LearnError:  # twins, but no state whose two evaluations tried the same actions
+            floor = None
+    return TrainResult(model, fit, space, d_train, d_test, floor)
 
 
 def _finite(v: float | None) -> float | None:
