@@ -179,6 +179,14 @@ def fit_command(
         f"chosen λ = {fit.lam:g} (by {how}); σ² of the training targets = {fit.sigma2:.4g}",
         markup=False,
     )
+    if result.noise_floor is not None:
+        nf = result.noise_floor
+        floor = "-" if not math.isfinite(nf.chi) else f"{nf.chi:.3g}"
+        out.print(
+            f"noise floor of the {'test' if ts is not None else 'training'} targets: "
+            f"χ ≥ {floor} ({nf.rows} {nf.unit} with twin estimates)",
+            markup=False,
+        )
     out.print(f"wrote {npz} and {js}", markup=False)
     if plot is not None:
         try:

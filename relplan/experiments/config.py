@@ -25,7 +25,16 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from relplan.errors import RelplanError
 
@@ -65,12 +74,26 @@ class DatasetPart(_Strict):
     rollout_horizon: int | None = Field(default=None, ge=1)
     backup: Literal["max", "mean"] = "max"
     first_action: Literal["random", "round-robin"] = "random"
+    # Plan every recorded state a second time with independent random numbers and keep
+    # each action's best return there (`relplan collect --twin`): the test sets' noise
+    # floor, `chi_floor` in fits.csv / chi.csv. About doubles the part's collection time.
+    twin: bool = False
 
     @model_validator(mode="after")
     def _one_size(self) -> DatasetPart:
         if (self.episodes is None) == (self.states is None):
             raise ValueError("give exactly one of `episodes` or `states`")
         return self
+
+    @model_serializer(mode="wrap")
+    def _omit_no_twin(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # `twin = false` is left out of the dump, so the spec hashes (and fingerprints) of
+        # parts without twins are what they were before the option existed: their episodes
+        # already collected stay valid.
+        data: dict[str, Any] = handler(self)
+        if not self.twin:
+            data.pop("twin", None)
+        return data
 
 
 class DatasetSpec(_Strict):

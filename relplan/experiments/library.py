@@ -225,10 +225,11 @@ def collect_episode(
     first_action: str,
     episode: int,
     seed: int,
+    twin: bool = False,
 ) -> CollectedEpisode:
     """One episode of the ``mc`` planner with every visited state recorded (as
-    ``relplan collect`` records it)."""
-    from relplan.learn.collect import final_record, step_record
+    ``relplan collect`` records it, with ``twin`` as ``relplan collect --twin``)."""
+    from relplan.learn.collect import TwinEvaluator, final_record, step_record
     from relplan.plan.episode import run_episode
     from relplan.plan.mc import MCOptions, MCPlanner
 
@@ -243,8 +244,17 @@ def collect_episode(
     res = run_episode(
         task, planner, seed, episode, explore, simulator=_simulator(task, True), keep_records=True
     )
-    # exactly what `relplan collect` writes: a record per decision, then the final state
-    records = [step_record(task, episode, rec) for rec in res.records]
+    # exactly what `relplan collect` writes: a record per decision, then the final state;
+    # the twin evaluations come after the episode, in step order, as collect's do per step
+    # (they draw from their own generator only, so the order against the episode's is free)
+    twins = None
+    if twin:
+        twins = TwinEvaluator(task, options, simulator=_simulator(task, rollout_dead_ends))
+        twins.start(seed, episode)
+    records = [
+        step_record(task, episode, rec, None if twins is None else twins.evaluate(rec))
+        for rec in res.records
+    ]
     records.append(final_record(task, res))
     return CollectedEpisode(
         records=[r.model_dump(mode="json") for r in records],
@@ -264,6 +274,8 @@ class FitOutput:
     n_features: int
     n_rows: int
     model_files: dict[str, bytes]  # ".npz" / ".json" -> file contents
+    # the test set's noise floor against the training σ² (None: the test set has no twins)
+    chi_floor: float | None = None
 
 
 def _dataset(text: str, what: str) -> Any:
@@ -316,12 +328,15 @@ def fit_with_chi(
         }
         for r in result.fit.rows
     ]
+    # the floor of the test targets only: without a test set there is no χ_test to bound
+    floor = result.noise_floor if test is not None else None
     return FitOutput(
         chi,
         float(result.fit.lam),
         int(result.space.n_features),
         int(result.train.X.shape[0]),
         files,
+        None if floor is None else _finite(floor.chi),
     )
 
 

@@ -1,8 +1,9 @@
 """Tables an experiment leaves in its output folder: runs, χ per λ, the summary.
 
 * ``runs.csv`` (and ``runs.jsonl``, written as the runs finish): one row per planning run.
-* ``chi.csv``: one row per fit, feature kind and λ (χ_train, χ_cv, χ_test).
-* ``fits.csv``: one row per fit: chosen λ, feature count, rows, fit time.
+* ``chi.csv``: one row per fit, feature kind and λ (χ_train, χ_cv, χ_test, and the test
+  targets' noise floor ``chi_floor``, empty when the test set has no twin estimates).
+* ``fits.csv``: one row per fit: chosen λ, feature count, rows, χ, ``chi_floor``, fit time.
 * ``summary.csv`` / ``summary.json`` / ``summary.md``: one row per planner setting ×
   dead-end variant × rollouts: success rate (with its binomial standard error), dead
   ends, truncated runs, steps over the *successful* runs (mean and population sd, as
@@ -60,6 +61,16 @@ SUMMARY_COLUMNS = (
     "seconds_per_run",
 )
 
+CHI_COLUMNS = (
+    "fit",
+    "features",
+    "lambda",
+    "chi_train",
+    "chi_cv",
+    "chi_test",
+    "chi_floor",
+    "chosen",
+)
 # fits.csv and the summary.md fit table show the same columns
 FIT_COLUMNS = (
     "fit",
@@ -69,6 +80,7 @@ FIT_COLUMNS = (
     "n_rows",
     "chi_train",
     "chi_test",
+    "chi_floor",
     "seconds",
 )
 
@@ -153,6 +165,7 @@ def chi_rows(result: ExperimentResult) -> list[dict[str, Any]]:
                     "chi_train": c["chi_train"],
                     "chi_cv": c["chi_cv"],
                     "chi_test": c["chi_test"],
+                    "chi_floor": fit.get("chi_floor"),
                     "chosen": c["lambda"] == fit["lambda"],
                 }
             )
@@ -173,6 +186,8 @@ def fit_rows(result: ExperimentResult) -> list[dict[str, Any]]:
                 "n_rows": fit["n_rows"],
                 "chi_train": chosen.get("chi_train"),
                 "chi_test": chosen.get("chi_test"),
+                # fits stored before chi_floor existed have none (their test sets no twins)
+                "chi_floor": fit.get("chi_floor"),
                 "seconds": fit["seconds"],
             }
         )
@@ -242,7 +257,7 @@ def write_outputs(config: ExperimentConfig, result: ExperimentResult) -> list[di
             out / "chi.csv",
             _csv(
                 chi_rows(result),
-                ("fit", "features", "lambda", "chi_train", "chi_cv", "chi_test", "chosen"),
+                CHI_COLUMNS,
             ),
         )
         atomic_write_text(

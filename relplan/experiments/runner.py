@@ -221,6 +221,7 @@ class Runner:
             backup=part.backup,
             first_action=part.first_action,
             seed=derive_seed(self.config.seed, key),
+            twin=part.twin,
         )
 
     def dataset_spec(self, name: str) -> str:

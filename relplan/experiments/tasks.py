@@ -61,6 +61,7 @@ class EpisodeTask:
     backup: str
     first_action: str
     seed: int
+    twin: bool = False  # a second, independent evaluation of every state (collect --twin)
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,7 @@ def run_episode_task(t: EpisodeTask) -> dict[str, Any]:
         first_action=t.first_action,
         episode=t.episode,
         seed=t.seed,
+        twin=t.twin,
     )
     seconds = time.perf_counter() - start
     return {
@@ -144,6 +146,7 @@ def run_fit_task(t: FitTask) -> dict[str, Any]:
         "fit": t.fit,
         "features": t.features,
         "chi": out.chi,
+        "chi_floor": out.chi_floor,
         "lambda": out.chosen_lambda,
         "n_features": out.n_features,
         "n_rows": out.n_rows,
