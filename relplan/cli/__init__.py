@@ -18,6 +18,7 @@ COMMANDS = [
     "run",
     "collect",
     "fit",
+    "evaluate",
     "experiment",
     "import_rai",
     "solve",

@@ -1,0 +1,55 @@
+"""`relplan evaluate`: heuristics against V* on rollout leaves, and its errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from relplan.cli import app
+
+ROOT = Path(__file__).resolve().parents[2]
+TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
+runner = CliRunner()
+SMALL = ["--episodes", "1", "--rollouts", "30", "--per-state", "3", "--depth", "3"]
+
+
+def invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def test_exact_is_perfect_and_none_is_off_by_v_star() -> None:
+    r = invoke(
+        "evaluate",
+        TOOLBOX,
+        "--heuristic",
+        "exact",
+        "--heuristic",
+        "none",
+        *SMALL,
+        "--format",
+        "json",
+    )
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output)
+    exact, none = doc["heuristics"]
+    assert exact["heuristic"] == "exact" and exact["all"]["rmse"] == 0.0
+    assert doc["leaves"] == exact["live"]["leaves"] + exact["doomed"]["leaves"] > 0
+    # V* of a live toolbox state is positive, so predicting 0 is pessimistic there
+    assert none["live"]["bias"] < 0 and none["live"]["rmse"] >= -none["live"]["bias"]
+
+
+def test_same_seed_same_table() -> None:
+    a = invoke("evaluate", TOOLBOX, "--heuristic", "none", *SMALL, "--seed", "4")
+    b = invoke("evaluate", TOOLBOX, "--heuristic", "none", *SMALL, "--seed", "4")
+    assert a.exit_code == 0 and a.output == b.output and "rmse live" in a.output
+
+
+def test_bad_input_is_a_clear_error() -> None:
+    for args, words in (
+        (["--heuristic", "ridge-X"], "--heuristic ridge-X"),
+        (["--max-states", "10"], "state"),
+    ):
+        r = invoke("evaluate", TOOLBOX, *SMALL, *args)
+        assert r.exit_code == 1 and words in r.output and "Traceback" not in r.output
