@@ -34,6 +34,7 @@ FEATURE_COLORS = {
     "FF2A": "goldenrod",
     "FxA": "tab:purple",
 }
+Q_FEATURES = ("FA", "FF2A", "FxA")  # fits on state-action rows (Q targets)
 PLANNER_PALETTE = ("tab:green", "tab:blue", "tab:red", "tab:purple", "tab:orange", "tab:brown")
 
 
@@ -151,11 +152,16 @@ def chi_figure(
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     fit_names = list(dict.fromkeys(r.partition("/")[0] for r in refs))
     several = len(fit_names) > 1
+    floors: dict[tuple[str, str], float] = {}
     for ref in refs:
         fit = fits.get(ref)
         if fit is None:
             continue
         name, _, feature = ref.partition("/")
+        floor = fit.get("chi_floor")
+        if "test" in spec.which and floor is not None and floor > 0:
+            # one floor per fit and target: the Q kinds share their test set's Q targets
+            floors[(name, "Q" if feature in Q_FEATURES else "V")] = float(floor)
         lams = [c["lambda"] for c in fit["chi"]]
         for which in spec.which:
             ys = [c[f"chi_{which}"] for c in fit["chi"]]
@@ -171,6 +177,14 @@ def chi_figure(
                 color=FEATURE_COLORS.get(feature, "black"),
                 label=label,
             )
+    for (name, target), floor in floors.items():
+        ax.axhline(
+            floor,
+            color="gray",
+            linestyle=":" if target == "Q" else "-.",
+            linewidth=1,
+            label=f"noise floor of the {target} test targets" + (f" ({name})" if several else ""),
+        )
     ax.set_xscale("log")
     ax.set_yscale(spec.yscale)
     ax.set_xlabel("λ")

@@ -148,3 +148,32 @@ def test_library_collects_twins_as_relplan_collect_does(tmp_path: Path) -> None:
     with DatasetWriter(path) as w:
         collect(toolbox, w, rollouts=12, episodes=1, seed=5, first_episode=1, twin=True)
     assert read_dataset(path).records == [StateRecord.model_validate(r) for r in twin.records]
+
+
+def test_chi_figures_draw_the_noise_floor_of_twinned_test_sets(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from relplan.experiments import figures
+
+    drawn: list[list[tuple[str, float]]] = []
+
+    def keep(fig, out_dir, name):  # noqa: ANN001, ANN202 - stands in for figures._save
+        ax = fig.axes[0]
+        drawn.append([(ln.get_label(), float(ln.get_ydata()[0])) for ln in ax.get_lines()])
+        figures.plt.close(fig)
+        return []
+
+    monkeypatch.setattr(figures, "_save", keep)
+    cfg = parse_config(CONFIG + '\n[[figures]]\nname = "c"\nkind = "chi"\nwhich = ["test"]\n')
+    chi = [{"lambda": lam, "chi_train": 0.1, "chi_test": 0.2} for lam in (1e-2, 1.0)]
+    fits = {
+        "twin/F": {"chi": chi, "chi_floor": 0.01},
+        "twin/FA": {"chi": chi, "chi_floor": 0.3},
+        "plain/F": {"chi": chi, "chi_floor": None},  # no twins: no floor
+    }
+    figures.chi_figure(cfg, cfg.figures[0], fits, tmp_path)
+    floors = {label: y for label, y in drawn[0] if label.startswith("noise floor")}
+    assert floors == {
+        "noise floor of the V test targets (twin)": 0.01,
+        "noise floor of the Q test targets (twin)": 0.3,
+    }
