@@ -1,4 +1,4 @@
-"""Learning speed: fitting FF2A with 5-fold CV over 7 λ, and batched ridge-F evaluation.
+"""Learning speed: fitting FF2A with 5-fold CV over 7 λ, and batched ridge-F / Q evaluation.
 
     python benchmarks/bench_learn.py            # full run (well under a minute)
     python benchmarks/bench_learn.py --quick    # smaller baselines
@@ -21,6 +21,9 @@ Measured in one run so that the ratios compare like with like on a noisy machine
   second, for B = 1,000 and 10,000. Baseline: the straightforward path through the
   dataset code (each state's facts as text, encoded with the model's fact list, one sparse
   product). Target: at least 100,000 states/s.
+- **Q evaluation**: ridge-FA and ridge-FxA, V̂ = max over the applicable actions of Q̂, as
+  the planner asks for it, on the same states. Baseline: one design row per (state,
+  applicable action) through the dataset code, one sparse product, a max per state.
 """
 
 from __future__ import annotations
@@ -223,6 +226,76 @@ def bench_eval(quick: bool) -> list[dict]:
     return rows
 
 
+def bench_eval_q(quick: bool) -> list[dict]:
+    rows = []
+    task, big = toolbox_states(10_000)
+    sim = make_simulator(task)
+    app_all = sim.applicable(big)
+    recs = []
+    for b in range(400):
+        acts = [task.decisions[d].name for d in np.flatnonzero(app_all[b])]
+        recs.append(
+            StateRecord(
+                domain=task.name, domain_hash=task.domain_hash, episode=0, step=b,
+                facts=state_facts(task, big.state(b)),
+                actions=[
+                    ActionRecord(action=a, best=float((b + 3 * i) % 17), mean=0.0, rollouts=1)
+                    for i, a in enumerate(acts)
+                ],
+            )
+        )  # fmt: skip
+    ds = Dataset(path="<toolbox>", records=recs)
+    for kind in (FeatureKind.FA, FeatureKind.FxA):
+        model = fit_model(ds, kind, lam=1.0).model
+        h = RidgeHeuristic(model, task)
+        for n in (1_000, 10_000):
+            bs = big.take(np.arange(n))
+            app = app_all[:n]
+            h.state_values(bs, app)
+            reps = max(3, 100_000 // n)
+            sec = best_of(
+                lambda h=h, bs=bs, app=app, reps=reps: [
+                    h.state_values(bs, app) for _ in range(reps)
+                ],
+                3,
+            )
+            rate = n * reps / sec
+            m = min(n, 200 if quick else 500)
+
+            def naive(
+                m: int = m,
+                bs: BatchState = bs,
+                app: np.ndarray = app,
+                model=model,  # noqa: ANN001
+            ) -> np.ndarray:
+                rs = [
+                    StateRecord(
+                        domain="t", domain_hash="t", episode=0, step=0,
+                        facts=state_facts(task, bs.state(b)),
+                    )
+                    for b in range(m)
+                ]  # fmt: skip
+                pairs = [
+                    (b, task.decisions[d].name) for b in range(m) for d in np.flatnonzero(app[b])
+                ]
+                q = model.space.state_action_rows(rs, pairs) @ model.coef + model.intercept
+                out = np.full(m, -np.inf)
+                np.maximum.at(out, np.array([b for b, _ in pairs]), q)
+                return out
+
+            base_rate = m / best_of(naive, 1)
+            assert np.allclose(h.state_values(bs.take(np.arange(m)), app[:m]), naive())
+            rows.append(
+                {
+                    "what": f"ridge-{kind.value} evaluation (max over actions), B = {n}",
+                    "states_per_second": rate,
+                    "baseline_states_per_second": base_rate,
+                    "speedup": rate / base_rate,
+                }
+            )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller baselines")
@@ -245,8 +318,16 @@ def main() -> None:
             f"text-encoding baseline {r['baseline_states_per_second']:,.0f} states/s, "
             f"speedup {r['speedup']:.0f}x"
         )
+    q_evals = bench_eval_q(args.quick)
+    for r in q_evals:
+        print(
+            f"{r['what']}: {r['states_per_second']:,.0f} states/s; per-pair text-encoding "
+            f"baseline {r['baseline_states_per_second']:,.0f} states/s, "
+            f"speedup {r['speedup']:.0f}x"
+        )
     if args.json:
-        args.json.write_text(json.dumps({"fit": fit, "evaluation": evals}, indent=2) + "\n")
+        doc = {"fit": fit, "evaluation": evals, "q_evaluation": q_evals}
+        args.json.write_text(json.dumps(doc, indent=2) + "\n")
 
 
 if __name__ == "__main__":
