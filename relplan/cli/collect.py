@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -17,15 +18,56 @@ from relplan.learn.errors import LearnError
 from relplan.plan.mc import MCOptions
 
 
-def _interrupt_on_sigterm() -> None:
-    # SIGTERM (e.g. from a job scheduler) ends the run like Ctrl-C: the file keeps every record.
-    def handler(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+class _StopRequest:
+    """Ctrl-C and SIGTERM while collecting: stop after the step being planned.
 
-    try:
-        signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not in the main thread (e.g. under a test runner's worker)
-        pass
+    A KeyboardInterrupt raised wherever the signal lands can land inside the numba rollout
+    kernel's calls back into Python, where numba turns it into a SystemError: a traceback
+    and exit 1 instead of a clean stop. So the first signal only sets a flag, and
+    :meth:`check` (called between steps) raises KeyboardInterrupt from plain Python code.
+    A second signal raises at once, for the impatient; that one may surface as a
+    SystemError, which :func:`_is_interrupt` recognises.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> _StopRequest:
+        for sig in self.SIGNALS:
+            try:
+                self._previous[sig] = signal.signal(sig, self._handler)
+            except ValueError:  # not in the main thread (e.g. a test runner's worker)
+                pass
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, previous in self._previous.items():
+            # None: the old handler was not installed from Python; the default is the best guess
+            signal.signal(sig, signal.SIG_DFL if previous is None else previous)
+
+
+def _is_interrupt(exc: BaseException) -> bool:
+    """``exc`` is, or was caused by, a KeyboardInterrupt (numba wraps it in SystemError)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 @app.command("collect")
@@ -73,7 +115,6 @@ def collect_command(
             f"not of {task.name!r} (hash {task.domain_hash[:12]})",
             "write to a new file instead of --append",
         )
-    _interrupt_on_sigterm()
     t0 = time.perf_counter()
     stats = CollectStats()
     interrupted = False
@@ -88,11 +129,12 @@ def collect_command(
         transient=False,
     )
     try:
-        with writer, progress:
+        with writer, progress, _StopRequest() as stop:
             bar = progress.add_task("collect", total=episodes, records=0, ends="")
 
             def on_step(s: CollectStats) -> None:
                 progress.update(bar, records=writer.existing + s.records)
+                stop.check()
 
             def on_episode(s: CollectStats, result: object) -> None:
                 progress.update(
@@ -101,6 +143,7 @@ def collect_command(
                     records=writer.existing + s.records,
                     ends=f"{s.successes} goal, {s.dead_ends} dead end",
                 )
+                stop.check()
 
             try:
                 collect(
@@ -119,6 +162,10 @@ def collect_command(
                     twin=twin,
                 )
             except KeyboardInterrupt:
+                interrupted = True
+            except SystemError as exc:
+                if not _is_interrupt(exc):
+                    raise
                 interrupted = True
             except ValueError as exc:  # bad engine name and the like
                 raise fail(str(exc)) from None

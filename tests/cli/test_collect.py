@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
@@ -87,6 +88,65 @@ def test_ctrl_c_keeps_every_completed_record(
     assert "interrupted: kept 7 states" in r.output
     assert len(read_dataset(out)) == 7
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+def test_a_signal_stops_between_steps_not_inside_the_planner(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, signame: str
+) -> None:
+    # A KeyboardInterrupt raised where the signal lands can land inside numba's rollout
+    # kernel, which turns it into a SystemError (a traceback, exit 1). The signal must only
+    # ask to stop; the collection stops at the next step boundary.
+    sig = getattr(signal, signame)
+    before = signal.getsignal(sig)
+    out = tmp_path / "s.jsonl"
+    real = collect_cli.collect
+    carried_on: list[int] = []
+
+    def signalled(*args, **kwargs):
+        inner = kwargs["on_step"]
+
+        def on_step(stats):
+            if stats.records == 5:
+                signal.raise_signal(sig)  # as if it arrived in the middle of planning
+                carried_on.append(stats.records)  # the planner's code runs on undisturbed
+            inner(stats)
+
+        kwargs["on_step"] = on_step
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(collect_cli, "collect", signalled)
+    r = run(TOOLBOX, "-o", str(out), "-n", "10", "-e", "5", "--twin", "-q")
+    assert carried_on == [5]
+    assert r.exit_code == 130 and "interrupted: kept 5 states" in r.output
+    assert len(read_dataset(out)) == 5 and not list(tmp_path.glob(".*.tmp"))
+    assert signal.getsignal(sig) == before  # the command's handler is gone again
+
+
+def test_an_interrupt_wrapped_by_numba_is_still_an_interrupt(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "w.jsonl"
+    real = collect_cli.collect
+
+    def wrapped(*args, **kwargs):
+        inner = kwargs["on_step"]
+
+        def on_step(stats):
+            inner(stats)
+            if stats.records == 3:
+                try:  # what numba's dispatcher does with an exception in a callback
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt as exc:
+                    raise SystemError("returned a result with an exception set") from exc
+
+        kwargs["on_step"] = on_step
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(collect_cli, "collect", wrapped)
+    r = run(TOOLBOX, "-o", str(out), "-n", "10", "-e", "5", "-q")
+    assert r.exit_code == 130 and "interrupted: kept 3 states" in r.output
+    assert len(read_dataset(out)) == 3
 
 
 def test_bad_input(tmp_path: Path) -> None:
