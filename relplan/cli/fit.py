@@ -134,6 +134,12 @@ def fit_command(
         DEFAULT_FOLDS, "--folds", "-k", min=2, help="Cross-validation folds."
     ),
     seed: int = typer.Option(0, "--seed", "-s", help="Seed of the fold assignment."),
+    drop_unreached: bool = typer.Option(
+        False,
+        "--drop-unreached",
+        help="Leave out the rows (in training and test data) none of whose rollouts reached "
+        "the goal: their target is the return of failed rollouts, not a distance to the goal.",
+    ),
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the χ-λ curves to this figure (.png/.pdf/.svg)."
     ),
@@ -158,7 +164,16 @@ def fit_command(
     try:
         ds = read_dataset(train)
         ts = read_dataset(test) if test is not None else None
-        result = fit_model(ds, kind, lam=value, lambdas=grid, folds=folds, test=ts, seed=seed)
+        result = fit_model(
+            ds,
+            kind,
+            lam=value,
+            lambdas=grid,
+            folds=folds,
+            test=ts,
+            seed=seed,
+            drop_unreached=drop_unreached,
+        )
         save_model(result.model, output)
     except LearnError as exc:
         raise fail(exc.message, exc.hint) from None
@@ -173,6 +188,11 @@ def fit_command(
     )
     if ts is not None and result.test is not None:
         out.print(f"{test}: {len(ts)} states, {result.test.X.shape[0]} rows", markup=False)
+    if drop_unreached:
+        left_out = f"{result.train.dropped} training rows"
+        if result.test is not None:
+            left_out += f" and {result.test.dropped} test rows"
+        out.print(f"left out {left_out} that no rollout reached the goal for", markup=False)
     out.print(chi_table(fit, ts is not None))
     how = f"{folds}-fold cross validation" if fit.chose_by == "cv" else "--lambda"
     out.print(

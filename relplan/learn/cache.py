@@ -3,11 +3,11 @@
 ``relplan run FILE --heuristic ridge-F`` with neither ``--model`` nor ``--data`` needs
 training data and a model. They are built once per domain and recipe with the thesis's
 recipe (section 4.7: states visited by a near-optimal mc planner, about 500 of them), scaled
-to take seconds: greedy mc episodes at 500 rollouts per step, optionally preceded by
-exploring episodes (random action with probability ``explore``, stopping at the first
-dead end: the thesis's "new training data" of section 6.1, off by default -- see
-:class:`Recipe`), then a fit with λ by 5-fold cross validation. Both are
-kept in the cache directory::
+to take seconds: exploring mc episodes at 500 rollouts per step (random action with
+probability ``explore``, stopping at the first dead end: the thesis's "new training data"
+of section 6.1), then greedy ones, then a fit with λ by 5-fold cross validation that
+leaves out the states none of whose rollouts reached the goal (see :class:`Recipe`). Both
+are kept in the cache directory::
 
     $RELPLAN_CACHE  or  $XDG_CACHE_HOME/relplan  or  ~/.cache/relplan
         <domain hash>/data-<key>.jsonl
@@ -42,14 +42,18 @@ class Recipe:
     """How the default training set is collected and fitted."""
 
     rollouts: int = 500
-    # Exploring episodes are off by default: on toolbox their doomed states (two arms
-    # fetching screws, value ≈ -100 against ≈ +85 elsewhere) are a conjunction that the
-    # linear F model cannot express, and they wreck its fit (χ_cv 0.06 -> 0.9) -- see
-    # docs/heuristics.md. Our rollouts stop at dead ends themselves, which is what the
-    # thesis needed the dead-end data for.
-    explore_episodes: int = 0
-    explore: float = 0.3
-    greedy_episodes: int = 30
+    # The thesis's dead-end exploration (ch. 6.1: random actions, episodes that stop at a
+    # dead end) followed by greedy episodes. The exploring episodes put states off the
+    # near-optimal path into the data -- where truncated rollouts ask the heuristic -- and
+    # a few doomed ones (two arms fetching screws) whose every rollout fails. Those targets
+    # (≈ -100 against ≈ +85 elsewhere) are left out of the fit (`drop_unreached`): the
+    # linear F model cannot express "doomed", and with them in, they dominate its
+    # least-squares fit (χ_cv 0.1 -> 0.9, and planning fails) -- see docs/heuristics.md.
+    # The rollouts themselves stop at dead ends and pay the dead-end cost.
+    explore_episodes: int = 10
+    explore: float = 0.5
+    greedy_episodes: int = 25
+    drop_unreached: bool = True
     folds: int = 5
     seed: int = 0
 
@@ -160,7 +164,9 @@ def default_model(
         data.unlink(missing_ok=True)  # damaged: collect afresh
         n = collect_default_data(task, data, recipe)
         ds = read_dataset(data)
-    result = fit_model(ds, kind, folds=recipe.folds, seed=recipe.seed)
+    result = fit_model(
+        ds, kind, folds=recipe.folds, seed=recipe.seed, drop_unreached=recipe.drop_unreached
+    )
     save_model(result.model, base)
     dt = time.perf_counter() - t0
     return result.model, (

@@ -98,6 +98,7 @@ def step_record(
         if not np.array_equal(twin.applicable, d.applicable):
             raise RuntimeError("the twin evaluation saw other applicable actions than the planner")
         twins = [_num(twin.best[a]) if twin.visits[a] > 0 else None for a in applicable]
+    successes = None if d.successes is None else [int(d.successes[a]) for a in applicable]
     return make_record(
         task,
         rec.state,
@@ -110,6 +111,7 @@ def step_record(
         taken=rec.action,
         explored=rec.explored,
         twins=twins,
+        successes=successes,
     )
 
 

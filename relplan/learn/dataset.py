@@ -56,11 +56,19 @@ class ActionRecord(BaseModel):
     # identical planner (`collect --twin`); None if that evaluation gave it no rollout, or
     # if the data have no twins. Independent of `rollouts`: either evaluation may miss it.
     twin: float | None = None
+    # How many of the `rollouts` reached the goal; None in data collected before relplan
+    # counted them. 0 means `best` is the value of a rollout that failed, which says how
+    # the rollouts ended, not how far the goal is (see `drop_unreached` in features.design).
+    successes: int | None = Field(default=None, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> ActionRecord:
         if self.rollouts == 0 and (self.best is not None or self.mean is not None):
             raise ValueError("an action with 0 rollouts has no best/mean return (use null)")
+        if self.successes is not None and self.successes > self.rollouts:
+            raise ValueError(
+                f"{self.successes} successes is more than the action's {self.rollouts} rollouts"
+            )
         if self.rollouts > 0 and (self.best is None or self.mean is None):
             raise ValueError("an action with rollouts needs numeric best and mean returns")
         for v in (self.best, self.mean, self.twin):
@@ -70,12 +78,13 @@ class ActionRecord(BaseModel):
 
     @model_serializer(mode="wrap")
     def _omit_missing_twin(self, handler: SerializerFunctionWrapHandler) -> dict[str, object]:
-        # A missing twin is left out rather than written as null: data collected without
-        # --twin stay byte for byte what they were before the field existed (and readable
-        # by a relplan that predates it).
+        # A missing twin (or success count) is left out rather than written as null: data
+        # collected without --twin stay byte for byte what they were before the field
+        # existed (and readable by a relplan that predates it).
         data: dict[str, object] = handler(self)
-        if self.twin is None:
-            data.pop("twin", None)
+        for key in ("twin", "successes"):
+            if data.get(key) is None:
+                data.pop(key, None)
         return data
 
 
@@ -169,13 +178,17 @@ def make_record(
     taken: int | None = None,
     explored: bool = False,
     twins: Sequence[float | None] | None = None,
+    successes: Sequence[int] | None = None,
 ) -> StateRecord:
     """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts).
 
     ``twins``, if given, holds one twin estimate per entry of ``actions`` (None where the
-    second evaluation gave the action no rollout)."""
+    second evaluation gave the action no rollout); ``successes`` one count per entry of the
+    rollouts that reached the goal."""
     if twins is not None and len(twins) != len(actions):
         raise ValueError(f"{len(twins)} twin estimates for {len(actions)} actions")
+    if successes is not None and len(successes) != len(actions):
+        raise ValueError(f"{len(successes)} success counts for {len(actions)} actions")
     recs = []
     for i, (d, best, mean, n) in enumerate(actions):
         n = int(n)
@@ -187,6 +200,7 @@ def make_record(
                 mean=None if n == 0 or mean is None else float(mean),
                 rollouts=n,
                 twin=None if twin is None else float(twin),
+                successes=None if successes is None else int(successes[i]),
             )
         )
     return StateRecord(

@@ -89,6 +89,7 @@ class Design:
     y: np.ndarray
     groups: np.ndarray
     actions: np.ndarray  # action-list column of each row (-1 for V rows)
+    dropped: int = 0  # rows left out as unreached (``drop_unreached``)
 
 
 @dataclass(frozen=True)
@@ -217,22 +218,39 @@ class FeatureSpace:
             cols.append(c)
         return _csr(cols, self.n_features)
 
-    def design(self, records: Sequence[StateRecord], *, what: str = "data") -> Design:
+    def design(
+        self, records: Sequence[StateRecord], *, what: str = "data", drop_unreached: bool = False
+    ) -> Design:
         """X and y for a fit or a test: V rows (F, FF2) or Q rows (FA, FF2A, FxA).
 
         States without any rollout (final states: the episode ended there) have no target
         and give no row; their facts still count for the fact list.
+
+        With ``drop_unreached``, rows whose target no rollout reached the goal for are left
+        out too: a V row when none of the state's rollouts reached it, a Q row when none of
+        the action's did. Such a target is the return of failed rollouts (the dead-end cost,
+        or the horizon's step costs): it says that the rollouts failed, not how far the goal
+        is, and from a state that can still reach the goal it is an accident of the sample.
+        Needs the success counts that ``relplan collect`` records.
         """
         if not records:
             raise LearnError(f"the {what} has no records")
+        if drop_unreached:
+            _require_successes(records, what)
+        dropped = 0
         if self.kind.actions:
             pairs: list[tuple[int, str]] = []
             ys: list[float] = []
             for ri, r in enumerate(records):
                 for a in r.actions:
                     if a.best is not None:
+                        if drop_unreached and a.successes == 0:
+                            dropped += 1
+                            continue
                         pairs.append((ri, a.action))
                         ys.append(a.best)
+            if not pairs and dropped:
+                raise _all_unreached(what, "state-action pair")
             if not pairs:
                 raise LearnError(
                     f"the {what} has no state-action pair with a rollout",
@@ -241,8 +259,14 @@ class FeatureSpace:
             X = self.state_action_rows(records, pairs)
             groups = np.array([ri for ri, _ in pairs], dtype=np.int64)
             acts = np.array([self.action_id(a) for _, a in pairs], dtype=np.int64)
-            return Design(X, np.asarray(ys, dtype=np.float64), groups, acts)
+            return Design(X, np.asarray(ys, dtype=np.float64), groups, acts, dropped)
         keep = [ri for ri, r in enumerate(records) if r.value() is not None]
+        if drop_unreached:
+            reached = [ri for ri in keep if any(a.successes for a in records[ri].actions)]
+            dropped = len(keep) - len(reached)
+            keep = reached
+        if not keep and dropped:
+            raise _all_unreached(what, "state")
         if not keep:
             raise LearnError(
                 f"the {what} has no state with a rollout",
@@ -251,7 +275,26 @@ class FeatureSpace:
         X = self.encode_states([records[i] for i in keep])
         y = np.array([records[i].value() for i in keep], dtype=np.float64)
         groups = np.asarray(keep, dtype=np.int64)
-        return Design(X, y, groups, np.full(len(keep), -1, dtype=np.int64))
+        return Design(X, y, groups, np.full(len(keep), -1, dtype=np.int64), dropped)
+
+
+def _all_unreached(what: str, row: str) -> LearnError:
+    return LearnError(
+        f"no rollout of any {row} in the {what} reached the goal, so no row is left once "
+        "the unreached ones are dropped",
+        "collect with more rollouts, or keep the unreached rows",
+    )
+
+
+def _require_successes(records: Sequence[StateRecord], what: str) -> None:
+    for r in records:
+        for a in r.actions:
+            if a.rollouts > 0 and a.successes is None:
+                raise LearnError(
+                    f"the {what} has no success counts (state at episode {r.episode}, step "
+                    f"{r.step}), so unreached targets cannot be told apart",
+                    "collect the data again with this relplan (it records them), or keep every row",
+                )
 
 
 def _csr(cols: Sequence[np.ndarray], n_features: int) -> sp.csr_matrix:

@@ -30,7 +30,7 @@ from typing import Literal
 import numpy as np
 
 from relplan.ground.task import GroundTask
-from relplan.learn.dataset import decision_fact, fact_key, read_dataset
+from relplan.learn.dataset import Dataset, decision_fact, fact_key, read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind, pair_index, parse_kind
 from relplan.learn.model import RidgeModel, check_domain, load_model
@@ -206,4 +206,16 @@ def fit_from_data(
             f"not from {task.name!r} (hash {task.domain_hash[:12]})",
             "collect data on this domain with `relplan collect`, or pass --force",
         )
-    return fit_model(ds, kind, seed=seed).model
+    return fit_model(ds, kind, seed=seed, drop_unreached=has_success_counts(ds)).model
+
+
+def has_success_counts(ds: Dataset) -> bool:
+    """Every action with rollouts carries its success count (data of a current relplan).
+
+    The ridge heuristics then fit without the unreached rows (``drop_unreached``): on data
+    with dead-end exploration a handful of doomed states at the failure value otherwise
+    dominate the least-squares fit of the linear models, and planning with them fails
+    (docs/heuristics.md); older data without counts are fitted whole."""
+    return any(r.actions for r in ds.records) and all(
+        a.successes is not None for r in ds.records for a in r.actions if a.rollouts > 0
+    )

@@ -44,6 +44,8 @@ class TrainingInfo(BaseModel):
     chose_lambda_by: str = "cv"
     folds: int | None = None
     seed: int | None = None
+    drop_unreached: bool = False  # rows no rollout reached the goal for were left out
+    dropped: int = 0  # how many training rows that left out
 
 
 class ModelMeta(BaseModel):

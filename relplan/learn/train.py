@@ -37,11 +37,14 @@ def fit_model(
     folds: int = DEFAULT_FOLDS,
     test: Dataset | None = None,
     seed: int = 0,
+    drop_unreached: bool = False,
 ) -> TrainResult:
     """Fit ``kind`` on ``train`` (λ by ``folds``-fold CV unless ``lam`` is given).
 
     The fact and action lists come from the training data only; a test set must be from
-    the same domain and is encoded with the training lists.
+    the same domain and is encoded with the training lists. ``drop_unreached`` leaves out
+    the rows whose rollouts never reached the goal, in the training and the test data alike
+    (:meth:`FeatureSpace.design`).
     """
     if not train.records:
         raise LearnError(
@@ -60,8 +63,14 @@ def fit_model(
             f"{train.path}: no state lists any action, so {kind.value} has nothing to learn from",
             "collect the data with `relplan collect` (it records every applicable action)",
         )
-    d_train = space.design(train.records, what=f"training data {train.path}")
-    d_test = space.design(test.records, what=f"test data {test.path}") if test is not None else None
+    d_train = space.design(
+        train.records, what=f"training data {train.path}", drop_unreached=drop_unreached
+    )
+    d_test = (
+        space.design(test.records, what=f"test data {test.path}", drop_unreached=drop_unreached)
+        if test is not None
+        else None
+    )
     fit = fit_ridge(
         d_train.X,
         d_train.y,
@@ -89,6 +98,8 @@ def fit_model(
         chose_lambda_by=fit.chose_by,
         folds=folds,
         seed=seed,
+        drop_unreached=drop_unreached,
+        dropped=d_train.dropped,
     )
     first = train.records[0]
     model = RidgeModel.create(

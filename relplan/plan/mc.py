@@ -306,8 +306,15 @@ class MCPlanner:
             first = uniform_choice(np.broadcast_to(applicable, (n, applicable.size)), rng)
         batch = self.rollouts.start(row, n)
         returns = self.rollouts.run(batch, rng, first=first)
+        # ``run`` leaves every row in its final state: its success flag says whether that
+        # rollout reached the goal (within ``depth``, for truncated rollouts)
         return decision_from_returns(
-            applicable, first, returns, opts.backup, rng if opts.ties == "random" else None
+            applicable,
+            first,
+            returns,
+            opts.backup,
+            rng if opts.ties == "random" else None,
+            reached=batch.success,
         )
 
 
@@ -317,10 +324,16 @@ def decision_from_returns(
     returns: np.ndarray,
     backup: str,
     tie_rng: np.random.Generator | None,
+    reached: np.ndarray | None = None,
 ) -> Decision:
-    """Per-action statistics of a set of rollouts and the action they recommend."""
+    """Per-action statistics of a set of rollouts and the action they recommend.
+
+    ``reached`` (one bool per rollout: it ended at the goal) gives the success counts."""
     d = applicable.size
     visits = np.bincount(first, minlength=d).astype(np.int64)
+    successes = None
+    if reached is not None:
+        successes = np.bincount(first, weights=reached, minlength=d).astype(np.int64)
     sums = np.bincount(first, weights=returns, minlength=d)
     best = np.full(d, -np.inf)
     np.maximum.at(best, first, returns)
@@ -337,4 +350,5 @@ def decision_from_returns(
         mean=mean,
         visits=visits,
         rollouts=int(first.size),
+        successes=successes,
     )

@@ -37,6 +37,8 @@ class Decision:
     visits: np.ndarray  # (D,) int, rollouts (or tree visits) that started with the action
     rollouts: int  # rollouts (simulations) spent on this decision
     info: dict[str, float] = field(default_factory=dict)  # planner-specific extras
+    # (D,) int, the rollouts of each action that reached the goal (mc; None where unknown)
+    successes: np.ndarray | None = None
 
     def ranked(self) -> list[int]:
         """Applicable actions, best estimate first (untried ones last, by index)."""

@@ -123,3 +123,22 @@ def test_run_takes_the_model_path_fit_wrote(tmp_path: Path, data) -> None:
         r = invoke("run", TOOLBOX, "--heuristic", "ridge-F", "--model", str(spelling),
                    "--depth", "2", "--rollouts", "5", "--episodes", "1", "-q")  # fmt: skip
         assert r.exit_code == 0, r.output
+
+
+def test_drop_unreached(tmp_path: Path, data) -> None:
+    train, test = data
+    base = str(tmp_path / "m")
+    r = invoke("fit", str(train), "-f", "FA", "--test", str(test), "-o", base, "--drop-unreached")
+    assert r.exit_code == 0, r.output
+    assert "left out" in r.output and "test rows that no rollout reached the goal for" in r.output
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert meta["training"]["drop_unreached"] is True
+    # data without success counts (an older relplan's) cannot tell unreached rows apart
+    old = tmp_path / "old.jsonl"
+    recs = [json.loads(x) for x in train.read_text().splitlines()]
+    for rec in recs:
+        for a in rec["actions"]:
+            a.pop("successes", None)
+    old.write_text("".join(json.dumps(rec) + "\n" for rec in recs))
+    r = invoke("fit", str(old), "-f", "F", "-o", base, "--drop-unreached")
+    assert r.exit_code == 1 and "no success counts" in r.output and "Traceback" not in r.output

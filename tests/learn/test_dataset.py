@@ -78,6 +78,12 @@ def test_state_facts_of_an_engine_state(toolbox) -> None:
             "neither",
         ),
         (
+            '{"v": 1, "domain": "d", "domain_hash": "abc", "episode": 0, "step": 0, "facts": [],'
+            ' "actions": [{"action": "WAIT", "best": 1, "mean": 1, "rollouts": 3, '
+            '"successes": 4}]}',
+            "more than the action's 3 rollouts",
+        ),
+        (
             '{"v": 7, "domain": "d", "domain_hash": "abc", "episode": 0, "step": 0, "facts": []}',
             "schema version 7",
         ),
@@ -183,3 +189,15 @@ def test_value_is_max_best_over_tried_actions() -> None:
     )
     assert r.value() == 7.0
     assert rec(actions=[]).value() is None
+
+
+def test_success_counts_are_written_by_collect_and_omitted_when_unknown(
+    toolbox, toolbox_data
+) -> None:
+    lines = toolbox_data.read_text().splitlines()
+    first = json.loads(lines[0])
+    assert all("successes" in a for a in first["actions"])  # collect counts them
+    counts = [a["successes"] for r in map(json.loads, lines) for a in r["actions"]]
+    assert any(c > 0 for c in counts) and any(c == 0 for c in counts)
+    bare = ActionRecord(action="WAIT", best=1.0, mean=1.0, rollouts=2)
+    assert "successes" not in bare.model_dump_json()  # unknown: left out, as before

@@ -176,3 +176,30 @@ def test_on_collected_toolbox_data(toolbox_dataset) -> None:
     d = space.design(recs)
     assert d.X.shape[0] == toolbox_dataset.n_pairs
     assert set(np.unique(d.X.data)) == {1.0}
+
+
+def _counted(name: str, best: float, successes: int, n: int = 4) -> ActionRecord:
+    return ActionRecord(action=name, best=best, mean=best, rollouts=n, successes=successes)
+
+
+def test_drop_unreached_leaves_out_targets_no_rollout_reached_the_goal_for() -> None:
+    recs = [
+        state(START, [_counted("WAIT", 80, 2), _counted("activate_grasping A3 Long1", -100, 0)]),
+        state(
+            SECOND, [_counted("WAIT", -100, 0), _counted("activate_grasping A1 Handle", -101, 0)]
+        ),
+        state(START, [], step=2),  # final: no row either way
+    ]
+    f = FeatureSpace.from_records("F", recs)
+    assert f.design(recs).y.tolist() == [80, -100]
+    d = f.design(recs, drop_unreached=True)
+    assert d.y.tolist() == [80] and d.groups.tolist() == [0] and d.dropped == 1
+    fa = FeatureSpace.from_records("FA", recs)
+    d = fa.design(recs, drop_unreached=True)
+    assert d.y.tolist() == [80] and d.dropped == 3
+    with pytest.raises(LearnError, match="no rollout of any state"):
+        f.design(recs[1:], drop_unreached=True)
+    old = [state(START, [act("WAIT", 80, 3)])]  # collected before success counts existed
+    with pytest.raises(LearnError, match="no success counts"):
+        f.design(old, drop_unreached=True)
+    assert f.design(old).y.tolist() == [80]

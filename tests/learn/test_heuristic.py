@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +100,27 @@ def test_factory_with_data_file(toolbox, toolbox_data: Path, capsys) -> None:
         make_ridge_heuristic("ridge-F", HeuristicRequest(task=other, data=toolbox_data))
     with pytest.raises(HeuristicError, match="not a ridge heuristic"):
         make_ridge_heuristic("lasso-F", HeuristicRequest(task=toolbox, data=toolbox_data))
+
+
+def test_data_with_success_counts_are_fitted_without_unreached_rows(
+    toolbox, toolbox_data: Path, tmp_path: Path
+) -> None:
+    from relplan.learn.heuristic import fit_from_data
+
+    model = fit_from_data(toolbox_data, FeatureKind.F, toolbox)
+    assert model.meta.training.drop_unreached and model.meta.training.dropped > 0
+    # the same data without their counts (as an older relplan wrote them): fitted whole
+    old = tmp_path / "old.jsonl"
+    lines = []
+    for line in toolbox_data.read_text().splitlines():
+        r = json.loads(line)
+        for a in r["actions"]:
+            a.pop("successes", None)
+        lines.append(json.dumps(r))
+    old.write_text("\n".join(lines) + "\n")
+    whole = fit_from_data(old, FeatureKind.F, toolbox)
+    assert not whole.meta.training.drop_unreached
+    assert whole.meta.training.rows == model.meta.training.rows + model.meta.training.dropped
 
 
 def test_factory_default_model_is_built_once_and_cached(

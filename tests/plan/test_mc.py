@@ -173,3 +173,20 @@ def test_rollouts_get_the_tasks_horizon_from_their_own_start_by_default(toolbox)
     assert (remaining.steps == toolbox.options.horizon - 3).all()
     with pytest.raises(ValueError, match="remaining"):
         RolloutOptions(rollout_horizon="rest")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("engine", ["fast", "auto"])  # the numpy loop; the kernel if numba
+def test_success_counts_are_the_rollouts_that_reached_the_goal(toolbox, engine: str) -> None:
+    planner = MCPlanner(toolbox, MCOptions(rollouts=400), engine=engine)
+    start = make_simulator_for(toolbox).reset(1, np.random.default_rng(0))
+    d = planner.plan(start, np.random.default_rng(1))
+    assert d.successes is not None and d.successes.dtype == np.int64
+    assert ((d.successes >= 0) & (d.successes <= d.visits)).all()
+    tried = d.visits > 0
+    # on toolbox a rollout that reaches the goal returns 100 minus its steps (> 0), one that
+    # fails -100 or less: an action has successes exactly when its best return is positive
+    assert ((d.successes[tried] > 0) == (d.best[tried] > 0)).all()
+    assert 0 < d.successes.sum() < d.rollouts
+    again = MCPlanner(toolbox, MCOptions(rollouts=400), engine="fast")
+    ref = again.plan(start, np.random.default_rng(1))
+    assert (ref.successes == d.successes).all()  # numpy loop and kernel count alike
