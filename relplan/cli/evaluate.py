@@ -33,6 +33,11 @@ def evaluate_command(
         "--data",
         help="Training data for the learned heuristics (default: their cached model).",
     ),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help="Use --data of another domain anyway (its unknown facts count as absent).",
+    ),
     depth: int = typer.Option(
         5, "--depth", min=0, help="Random decisions from a planned state to a leaf (mc's --depth)."
     ),
@@ -62,7 +67,12 @@ def evaluate_command(
     built = {}
     for name in dict.fromkeys(heuristics):
         request = HeuristicRequest(
-            task=task, domain_path=file, data=data, seed=seed, quiet=format is Format.json
+            task=task,
+            domain_path=file,
+            data=data,
+            seed=seed,
+            force=force,
+            quiet=format is Format.json,
         )
         try:
             built[name] = make_heuristic(name, request)

@@ -53,3 +53,16 @@ def test_bad_input_is_a_clear_error() -> None:
     ):
         r = invoke("evaluate", TOOLBOX, *SMALL, *args)
         assert r.exit_code == 1 and words in r.output and "Traceback" not in r.output
+
+
+def test_data_of_another_domain_needs_force_as_the_error_says(tmp_path: Path) -> None:
+    gripper = tmp_path / "gripper.jsonl"
+    r = invoke("collect", str(ROOT / "domains" / "gripper.rules"), "-o", str(gripper), "-n", "10")
+    assert r.exit_code == 0, r.output
+    args = ["evaluate", TOOLBOX, "--heuristic", "ridge-F", "--data", str(gripper), *SMALL]
+    r = invoke(*args)
+    assert r.exit_code == 1 and "not from 'toolbox'" in r.output and "--force" in r.output
+    r = invoke(*args, "--force", "--format", "json")
+    assert r.exit_code == 0, r.output
+    (h,) = json.loads(r.output)["heuristics"]
+    assert h["heuristic"] == "ridge-F" and h["all"]["leaves"] > 0
