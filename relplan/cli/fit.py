@@ -199,6 +199,12 @@ def fit_command(
         f"chosen λ = {fit.lam:g} (by {how}); σ² of the training targets = {fit.sigma2:.4g}",
         markup=False,
     )
+    if drop_unreached and any(r.has_twins for r in (ts if ts is not None else ds).records):
+        out.print(
+            "noise floor: not measured with --drop-unreached (the twin estimates carry no "
+            "success counts to leave out the same rows by)",
+            markup=False,
+        )
     if result.noise_floor is not None:
         nf = result.noise_floor
         floor = "-" if not math.isfinite(nf.chi) else f"{nf.chi:.3g}"

@@ -81,3 +81,11 @@ def test_fit_prints_the_floor_of_a_twinned_test_set(data: dict[str, Path], tmp_p
     assert r.exit_code == 0 and "noise floor of the training targets: χ ≥" in r.output
     r = invoke("fit", str(data["train"]), "-f", "F", "-o", str(tmp_path / "none"))
     assert r.exit_code == 0 and "noise floor" not in r.output
+
+
+def test_no_floor_when_unreached_rows_are_left_out(data: dict[str, Path], tmp_path: Path) -> None:
+    base = ["fit", str(data["train"]), "-f", "FA", "-o", str(tmp_path / "m")]
+    r = invoke(*base, "--test", str(data["twin"]), "--drop-unreached")
+    assert r.exit_code == 0, r.output
+    assert FLOOR.pattern not in r.output and "χ ≥" not in r.output
+    assert "noise floor: not measured with --drop-unreached" in r.output
