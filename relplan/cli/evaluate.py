@@ -15,9 +15,9 @@ from relplan.cli.common import Format, ground_or_exit
 from relplan.learn.evaluate import ErrorStats, LeafErrors, leaf_errors, rollout_leaves
 from relplan.plan.episode import run_episode
 from relplan.plan.exact import DEFAULT_MAX_STATES, SolverError, solve
-from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
+from relplan.plan.heuristic import Heuristic, HeuristicError, HeuristicRequest, make_heuristic
 from relplan.plan.mc import MCOptions, MCPlanner
-from relplan.sim.reference import ChainingError
+from relplan.sim.reference import ChainingError, State
 
 
 @app.command("evaluate")
@@ -64,7 +64,7 @@ def evaluate_command(
         raise fail(f"{file}: {exc.message}", exc.hint) from None
     except ChainingError as exc:
         raise fail(f"{file}: {exc}", "make the named world rules stop changing the state") from None
-    built = {}
+    built: dict[str, Heuristic] = {}
     for name in dict.fromkeys(heuristics):
         request = HeuristicRequest(
             task=task,
@@ -79,7 +79,7 @@ def evaluate_command(
         except HeuristicError as exc:
             raise fail(f"--heuristic {name}: {exc.message}", exc.hint) from None
     planner = MCPlanner(task, MCOptions(rollouts=rollouts))
-    starts = []
+    starts: list[State] = []
     for ep in range(episodes):
         result = run_episode(task, planner, seed, ep, keep_records=True)
         starts += [r.state for r in result.records]
