@@ -123,6 +123,11 @@ class FitSpec(_Strict):
     # "cv": k-fold cross validation on the training data; a number: that λ.
     choose: LambdaChoice = "cv"
     folds: int = Field(default=5, ge=2)
+    # Leave out the rows no rollout reached the goal for (`relplan fit --drop-unreached`,
+    # `fit_model(..., drop_unreached=True)`), in the training and the test data alike; their
+    # target is the return of failed rollouts, not a distance to the goal. Needs data with
+    # success counts (every dataset the runner collects has them).
+    drop_unreached: bool = False
     description: str = ""
 
     @field_validator("features", mode="before")
@@ -144,6 +149,16 @@ class FitSpec(_Strict):
         if isinstance(self.choose, float) and self.choose <= 0:
             raise ValueError("a fixed λ must be positive")
         return self
+
+    @model_serializer(mode="wrap")
+    def _omit_keep_unreached(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # `drop_unreached = false` is left out of the dump (as DatasetPart's `twin`), so the
+        # spec hashes of fits without it are what they were before the option existed:
+        # their stored results, and the planning runs that use their models, stay valid.
+        data: dict[str, Any] = handler(self)
+        if not self.drop_unreached:
+            data.pop("drop_unreached", None)
+        return data
 
 
 class PlannerSpec(_Strict):

@@ -276,6 +276,7 @@ class FitOutput:
     model_files: dict[str, bytes]  # ".npz" / ".json" -> file contents
     # the test set's noise floor against the training σ² (None: the test set has no twins)
     chi_floor: float | None = None
+    dropped: int = 0  # training rows left out as unreached (``drop_unreached``)
 
 
 def _dataset(text: str, what: str) -> Any:
@@ -294,9 +295,12 @@ def fit_with_chi(
     choose: str | float,
     folds: int,
     seed: int,
+    drop_unreached: bool = False,
 ) -> FitOutput:
     """Ridge over the λ grid with χ_train (and χ_test) per λ; the model at the chosen λ,
-    chosen by cross validation, by the lowest χ_test (the thesis), or given."""
+    chosen by cross validation, by the lowest χ_test (the thesis), or given. With
+    ``drop_unreached`` the rows no rollout reached the goal for are left out of the
+    training and the test data (``relplan fit --drop-unreached``)."""
     from relplan.learn.errors import LearnError
     from relplan.learn.features import parse_kind
     from relplan.learn.model import save_model
@@ -307,13 +311,14 @@ def fit_with_chi(
         test = _dataset(test_jsonl, "test") if test_jsonl is not None else None
         kind = parse_kind(features)
         lam = float(choose) if isinstance(choose, (int, float)) else None
-        result = fit_model(train, kind, lam=lam, lambdas=lambdas, folds=folds, test=test, seed=seed)
+        common: dict[str, Any] = dict(
+            lambdas=lambdas, folds=folds, test=test, seed=seed, drop_unreached=drop_unreached
+        )
+        result = fit_model(train, kind, lam=lam, **common)
         if choose == "best-test":
             tests = [np.inf if r.chi_test is None else r.chi_test for r in result.fit.rows]
             best = result.fit.rows[int(np.argmin(tests))].lam
-            result = fit_model(
-                train, kind, lam=best, lambdas=lambdas, folds=folds, test=test, seed=seed
-            )
+            result = fit_model(train, kind, lam=best, **common)
         with tempfile.TemporaryDirectory() as tmp:
             npz, js = save_model(result.model, Path(tmp) / "model")
             files = {".npz": npz.read_bytes(), ".json": js.read_bytes()}
@@ -337,6 +342,7 @@ def fit_with_chi(
         int(result.train.X.shape[0]),
         files,
         None if floor is None else _finite(floor.chi),
+        int(result.train.dropped),
     )
 
 

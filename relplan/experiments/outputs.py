@@ -3,7 +3,9 @@
 * ``runs.csv`` (and ``runs.jsonl``, written as the runs finish): one row per planning run.
 * ``chi.csv``: one row per fit, feature kind and λ (χ_train, χ_cv, χ_test, and the test
   targets' noise floor ``chi_floor``, empty when the test set has no twin estimates).
-* ``fits.csv``: one row per fit: chosen λ, feature count, rows, χ, ``chi_floor``, fit time.
+* ``fits.csv``: one row per fit: chosen λ, feature count, training rows, the training rows
+  left out as unreached (``dropped``, 0 unless the fit has ``drop_unreached``), χ,
+  ``chi_floor``, fit time.
 * ``summary.csv`` / ``summary.json`` / ``summary.md``: one row per planner setting ×
   dead-end variant × rollouts: success rate (with its binomial standard error), dead
   ends, truncated runs, steps over the *successful* runs (mean and population sd, as
@@ -78,6 +80,7 @@ FIT_COLUMNS = (
     "lambda",
     "n_features",
     "n_rows",
+    "dropped",
     "chi_train",
     "chi_test",
     "chi_floor",
@@ -184,6 +187,8 @@ def fit_rows(result: ExperimentResult) -> list[dict[str, Any]]:
                 "lambda": fit["lambda"],
                 "n_features": fit["n_features"],
                 "n_rows": fit["n_rows"],
+                # training rows left out as unreached; fits stored before the option dropped none
+                "dropped": fit.get("dropped", 0),
                 "chi_train": chosen.get("chi_train"),
                 "chi_test": chosen.get("chi_test"),
                 # fits stored before chi_floor existed have none (their test sets no twins)

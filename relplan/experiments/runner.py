@@ -15,7 +15,7 @@ Output folder layout::
     manifest.json          config name, fingerprint, domain hash, relplan version
     episodes.jsonl         one line per collected episode (its records included)
     datasets/NAME.jsonl    the assembled datasets (relplan's dataset format)
-    fits.jsonl             one line per fit (χ table, chosen λ, model bytes)
+    fits.jsonl             one line per fit (χ table, chosen λ, rows dropped, model bytes)
     models/FIT-FEAT.{npz,json}   the models (relplan's model format)
     runs.jsonl  runs.csv   one row per planning run
     chi.csv                one row per fit and λ
@@ -395,6 +395,7 @@ class Runner:
                     choose=fit.choose,
                     folds=fit.folds,
                     seed=derive_seed(self.config.seed, key),
+                    drop_unreached=fit.drop_unreached,
                 )
             )
         try:

@@ -76,6 +76,7 @@ class FitTask:
     choose: str | float
     folds: int
     seed: int
+    drop_unreached: bool = False  # leave out the rows no rollout reached the goal for
 
 
 @dataclass(frozen=True)
@@ -138,6 +139,7 @@ def run_fit_task(t: FitTask) -> dict[str, Any]:
         choose=t.choose,
         folds=t.folds,
         seed=t.seed,
+        drop_unreached=t.drop_unreached,
     )
     seconds = time.perf_counter() - start
     return {
@@ -150,6 +152,7 @@ def run_fit_task(t: FitTask) -> dict[str, Any]:
         "lambda": out.chosen_lambda,
         "n_features": out.n_features,
         "n_rows": out.n_rows,
+        "dropped": out.dropped,
         "seconds": seconds,
         "cpu_seconds": time.process_time() - cpu,
         "model_files": {suffix: b64(data) for suffix, data in out.model_files.items()},
