@@ -50,6 +50,8 @@ def test_bad_input_is_a_clear_error() -> None:
     for args, words in (
         (["--heuristic", "ridge-X"], "--heuristic ridge-X"),
         (["--max-states", "10"], "state"),
+        (["--data", "/no/such/data.jsonl"], "no such dataset file"),
+        (["--depth", "150"], "every leaf ended within 150 decisions"),  # past the horizon
     ):
         r = invoke("evaluate", TOOLBOX, *SMALL, *args)
         assert r.exit_code == 1 and words in r.output and "Traceback" not in r.output
