@@ -26,7 +26,7 @@ class _StopRequest:
     and exit 1 instead of a clean stop. So the first signal only sets a flag, and
     :meth:`check` (called between steps) raises KeyboardInterrupt from plain Python code.
     A second signal raises at once, for the impatient; that one may surface as a
-    SystemError, which :func:`_is_interrupt` recognises.
+    SystemError, which :func:`relplan.cli.is_interrupt` recognises.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -56,18 +56,6 @@ class _StopRequest:
         for sig, previous in self._previous.items():
             # None: the old handler was not installed from Python; the default is the best guess
             signal.signal(sig, signal.SIG_DFL if previous is None else previous)
-
-
-def _is_interrupt(exc: BaseException) -> bool:
-    """``exc`` is, or was caused by, a KeyboardInterrupt (numba wraps it in SystemError)."""
-    seen: set[int] = set()
-    cur: BaseException | None = exc
-    while cur is not None and id(cur) not in seen:
-        if isinstance(cur, KeyboardInterrupt):
-            return True
-        seen.add(id(cur))
-        cur = cur.__cause__ or cur.__context__
-    return False
 
 
 @app.command("collect")
@@ -164,7 +152,9 @@ def collect_command(
             except KeyboardInterrupt:
                 interrupted = True
             except SystemError as exc:
-                if not _is_interrupt(exc):
+                from relplan.cli import is_interrupt  # here: the package imports this module
+
+                if not is_interrupt(exc):
                     raise
                 interrupted = True
             except ValueError as exc:  # bad engine name and the like
