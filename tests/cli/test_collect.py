@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ from typer.testing import CliRunner
 
 import relplan.cli.collect as collect_cli
 from relplan.cli import app
+from relplan.learn.collect import CollectStats
 from relplan.learn.dataset import read_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,24 +67,31 @@ def test_explore_takes_random_actions_and_stops_at_dead_ends(tmp_path: Path) -> 
         assert e.step == max(x.step for x in ds.records if x.episode == e.episode)
 
 
+def hook_on_step(
+    monkeypatch: pytest.MonkeyPatch, hook: Callable[[CollectStats, Callable], None]
+) -> None:
+    """Run `relplan collect` with ``hook(stats, on_step)`` in place of its step callback."""
+    real = collect_cli.collect
+
+    def hooked(*args, **kwargs):
+        inner = kwargs["on_step"]
+        kwargs["on_step"] = lambda stats: hook(stats, inner)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(collect_cli, "collect", hooked)
+
+
 def test_ctrl_c_keeps_every_completed_record(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out = tmp_path / "i.jsonl"
-    real = collect_cli.collect
 
-    def interrupted(*args, **kwargs):
-        inner = kwargs["on_step"]
+    def interrupt(stats: CollectStats, on_step: Callable) -> None:
+        on_step(stats)
+        if stats.records == 7:
+            raise KeyboardInterrupt
 
-        def on_step(stats):
-            inner(stats)
-            if stats.records == 7:
-                raise KeyboardInterrupt
-
-        kwargs["on_step"] = on_step
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(collect_cli, "collect", interrupted)
+    hook_on_step(monkeypatch, interrupt)
     r = run(TOOLBOX, "-o", str(out), "-n", "10", "-e", "5", "-q")
     assert r.exit_code == 130
     assert "interrupted: kept 7 states" in r.output
@@ -100,22 +109,15 @@ def test_a_signal_stops_between_steps_not_inside_the_planner(
     sig = getattr(signal, signame)
     before = signal.getsignal(sig)
     out = tmp_path / "s.jsonl"
-    real = collect_cli.collect
     carried_on: list[int] = []
 
-    def signalled(*args, **kwargs):
-        inner = kwargs["on_step"]
+    def signal_mid_step(stats: CollectStats, on_step: Callable) -> None:
+        if stats.records == 5:
+            signal.raise_signal(sig)  # as if it arrived in the middle of planning
+            carried_on.append(stats.records)  # the planner's code runs on undisturbed
+        on_step(stats)
 
-        def on_step(stats):
-            if stats.records == 5:
-                signal.raise_signal(sig)  # as if it arrived in the middle of planning
-                carried_on.append(stats.records)  # the planner's code runs on undisturbed
-            inner(stats)
-
-        kwargs["on_step"] = on_step
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(collect_cli, "collect", signalled)
+    hook_on_step(monkeypatch, signal_mid_step)
     r = run(TOOLBOX, "-o", str(out), "-n", "10", "-e", "5", "--twin", "-q")
     assert carried_on == [5]
     assert r.exit_code == 130 and "interrupted: kept 5 states" in r.output
@@ -127,23 +129,16 @@ def test_an_interrupt_wrapped_by_numba_is_still_an_interrupt(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out = tmp_path / "w.jsonl"
-    real = collect_cli.collect
 
-    def wrapped(*args, **kwargs):
-        inner = kwargs["on_step"]
+    def numba_wrapped_interrupt(stats: CollectStats, on_step: Callable) -> None:
+        on_step(stats)
+        if stats.records == 3:
+            try:  # what numba's dispatcher does with an exception in a callback
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as exc:
+                raise SystemError("returned a result with an exception set") from exc
 
-        def on_step(stats):
-            inner(stats)
-            if stats.records == 3:
-                try:  # what numba's dispatcher does with an exception in a callback
-                    raise KeyboardInterrupt
-                except KeyboardInterrupt as exc:
-                    raise SystemError("returned a result with an exception set") from exc
-
-        kwargs["on_step"] = on_step
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(collect_cli, "collect", wrapped)
+    hook_on_step(monkeypatch, numba_wrapped_interrupt)
     r = run(TOOLBOX, "-o", str(out), "-n", "10", "-e", "5", "-q")
     assert r.exit_code == 130 and "interrupted: kept 3 states" in r.output
     assert len(read_dataset(out)) == 3
