@@ -199,6 +199,18 @@ def load_model(path: Path | str) -> RidgeModel:
         raise LearnError(
             f"{npz}: 'coef' must be a 1-d float64 array, found {coef.dtype} {coef.shape}"
         )
+    if meta.target != meta.kind.target:
+        raise LearnError(
+            f"{js}: target {meta.target!r} does not fit features {meta.kind.value} "
+            f"(they estimate {meta.kind.target})",
+            "the file was edited; fit the model again",
+        )
+    for what, names in (("fact", meta.facts), ("action", meta.actions)):
+        if len(set(names)) != len(names):
+            raise LearnError(
+                f"{js}: the {what} list names a {what} twice, so its columns are ambiguous",
+                "the file was edited; fit the model again",
+            )
     space = FeatureSpace(meta.kind, tuple(meta.facts), tuple(meta.actions))
     if meta.n_features != space.n_features or len(coef) != space.n_features:
         raise LearnError(

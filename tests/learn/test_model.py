@@ -75,6 +75,13 @@ def test_edited_coefficients_fail_the_checksum(saved) -> None:
         load_model(base)
 
 
+def _edit_json(text: str, **edits) -> str:  # noqa: ANN003 - key -> function of the value
+    meta = json.loads(text)
+    for key, fn in edits.items():
+        meta[key] = fn(meta[key])
+    return json.dumps(meta, indent=2)
+
+
 @pytest.mark.parametrize(
     ("edit", "expect"),
     [
@@ -85,7 +92,15 @@ def test_edited_coefficients_fail_the_checksum(saved) -> None:
             "not a relplan model",
         ),
         (lambda t: t.replace('"format_version": 1', '"format_version": 9'), "version 9"),
-        (lambda t: t.replace('"kind": "FA"', '"kind": "F"'), "do not belong together"),
+        (lambda t: t.replace('"kind": "FA"', '"kind": "F"'), "does not fit features F"),
+        (
+            lambda t: t.replace('"kind": "FA"', '"kind": "F"').replace(
+                '"target": "Q"', '"target": "V"'
+            ),
+            "do not belong together",
+        ),
+        (lambda t: _edit_json(t, facts=lambda f: [f[0], *f[:-1]]), "names a fact twice"),
+        (lambda t: _edit_json(t, actions=lambda a: [a[0], *a[:-1]]), "names a action twice"),
     ],
 )
 def test_edited_json(saved, edit, expect: str) -> None:
