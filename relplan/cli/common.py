@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
 
@@ -53,3 +56,23 @@ def _source(file: str) -> str | None:
         return Path(file).read_text("utf-8")
     except (OSError, UnicodeDecodeError):
         return None
+
+
+@contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (a job scheduler's, ``kill``) raises KeyboardInterrupt
+    like Ctrl-C, so that ``finally`` blocks run: a worker pool is shut down instead of
+    left behind when the main process dies. Outside the main thread it does nothing."""
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (e.g. a test runner's worker)
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from relplan.cli.app import app, err, fail, out
+from relplan.cli.common import sigterm_as_interrupt
 
 
 class ExecutorChoice(StrEnum):
@@ -152,7 +153,7 @@ def experiment(
         transient=True,
     )
     try:
-        with bar:
+        with sigterm_as_interrupt(), bar:
             result = run_experiment(
                 cfg,
                 out_dir,

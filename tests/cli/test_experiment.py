@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from relplan.cli import app
@@ -69,3 +75,47 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path: Path) -> None:
     )
     assert res.exit_code == 1, res.output
     assert "cannot connect to the dask scheduler" in res.output
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals and process groups")
+def test_sigterm_shuts_the_worker_pool_down(tmp_path: Path) -> None:
+    """SIGTERM ends a run like Ctrl-C: exit 130, and no worker process is left behind."""
+    out = tmp_path / "out"
+    config = str(ROOT / "experiments" / "thesis-planning.toml")
+    cmd = [sys.executable, "-c", "from relplan.cli import main; main()", "experiment", config]
+    proc = subprocess.Popen(
+        [*cmd, "-o", str(out), "-q", "--jobs", "2"],
+        start_new_session=True,  # its own process group: the workers can be found after
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)  # the run has started once it made its output folder
+        assert proc.poll() is None, proc.communicate()[0]
+        time.sleep(1.0)  # let the pool start its workers
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=120)
+    except BaseException:
+        _kill_group(proc.pid)  # do not leave a failed run's processes behind
+        raise
+    assert proc.returncode == 130, output
+    assert "interrupted" in output and "Traceback" not in output
+    for _ in range(100):  # the group is empty once every worker has exited
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        _kill_group(proc.pid)
+        pytest.fail("worker processes outlived the run")
+
+
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
