@@ -82,20 +82,18 @@ def _summary_table(title: str, summary: list[dict[str, Any]]) -> Table:
 
 def _fits_table(fits: dict[str, dict[str, Any]]) -> Table:
     t = Table(title="fits (chosen λ)", title_justify="left")
-    for col in ("fit", "features", "λ", "columns", "rows", "χ_train", "χ_test"):
+    # the column of left-out unreached rows only when some fit left rows out
+    dropped = any(fit.get("dropped") for fit in fits.values())
+    cols = ("fit", "features", "λ", "columns", "rows", *(("dropped",) if dropped else ()))
+    for col in (*cols, "χ_train", "χ_test"):
         t.add_column(col, justify="left" if col in ("fit", "features") else "right")
     for ref, fit in fits.items():
         name, _, feature = ref.partition("/")
         row = next((c for c in fit["chi"] if c["lambda"] == fit["lambda"]), {})
-        t.add_row(
-            name,
-            feature,
-            f"{fit['lambda']:g}",
-            str(fit["n_features"]),
-            str(fit["n_rows"]),
-            _num(row.get("chi_train"), 4),
-            _num(row.get("chi_test"), 4),
-        )
+        cells = [name, feature, f"{fit['lambda']:g}", str(fit["n_features"]), str(fit["n_rows"])]
+        if dropped:
+            cells.append(str(fit.get("dropped") or 0))
+        t.add_row(*cells, _num(row.get("chi_train"), 4), _num(row.get("chi_test"), 4))
     return t
 
 
