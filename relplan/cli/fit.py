@@ -199,7 +199,8 @@ def fit_command(
         f"chosen λ = {fit.lam:g} (by {how}); σ² of the training targets = {fit.sigma2:.4g}",
         markup=False,
     )
-    if drop_unreached and any(r.has_twins for r in (ts if ts is not None else ds).records):
+    twinned = any(r.has_twins for r in (ts if ts is not None else ds).records)
+    if drop_unreached and twinned and result.noise_floor is None:
         out.print(
             "noise floor: not measured with --drop-unreached (the twin estimates carry no "
             "success counts to leave out the same rows by)",

@@ -93,11 +93,16 @@ def step_record(
     d = rec.decision
     applicable = np.flatnonzero(d.applicable)
     actions = [(int(a), _num(d.best[a]), _num(d.mean[a]), int(d.visits[a])) for a in applicable]
-    twins = None
+    twins: list[float | None] | None = None
+    twin_successes: list[int | None] | None = None
     if twin is not None:
         if not np.array_equal(twin.applicable, d.applicable):
             raise RuntimeError("the twin evaluation saw other applicable actions than the planner")
         twins = [_num(twin.best[a]) if twin.visits[a] > 0 else None for a in applicable]
+        if twin.successes is not None:
+            twin_successes = [
+                int(twin.successes[a]) if twin.visits[a] > 0 else None for a in applicable
+            ]
     successes = None if d.successes is None else [int(d.successes[a]) for a in applicable]
     return make_record(
         task,
@@ -112,6 +117,7 @@ def step_record(
         explored=rec.explored,
         twins=twins,
         successes=successes,
+        twin_successes=twin_successes,
     )
 
 

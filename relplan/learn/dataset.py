@@ -60,6 +60,8 @@ class ActionRecord(BaseModel):
     # counted them. 0 means `best` is the value of a rollout that failed, which says how
     # the rollouts ended, not how far the goal is (see `drop_unreached` in features.design).
     successes: int | None = Field(default=None, ge=0)
+    # The same count in the twin evaluation (`collect --twin`); None without a twin.
+    twin_successes: int | None = Field(default=None, ge=0)
 
     @model_validator(mode="after")
     def _consistent(self) -> ActionRecord:
@@ -82,7 +84,7 @@ class ActionRecord(BaseModel):
         # collected without --twin stay byte for byte what they were before the field
         # existed (and readable by a relplan that predates it).
         data: dict[str, object] = handler(self)
-        for key in ("twin", "successes"):
+        for key in ("twin", "successes", "twin_successes"):
             if data.get(key) is None:
                 data.pop(key, None)
         return data
@@ -179,12 +181,13 @@ def make_record(
     explored: bool = False,
     twins: Sequence[float | None] | None = None,
     successes: Sequence[int] | None = None,
+    twin_successes: Sequence[int | None] | None = None,
 ) -> StateRecord:
     """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts).
 
     ``twins``, if given, holds one twin estimate per entry of ``actions`` (None where the
     second evaluation gave the action no rollout); ``successes`` one count per entry of the
-    rollouts that reached the goal."""
+    rollouts that reached the goal, ``twin_successes`` the same in the twin evaluation."""
     if twins is not None and len(twins) != len(actions):
         raise ValueError(f"{len(twins)} twin estimates for {len(actions)} actions")
     if successes is not None and len(successes) != len(actions):
@@ -193,6 +196,7 @@ def make_record(
     for i, (d, best, mean, n) in enumerate(actions):
         n = int(n)
         twin = None if twins is None else twins[i]
+        twin_ok = None if twin_successes is None else twin_successes[i]
         recs.append(
             ActionRecord(
                 action=task.decisions[d].name,
@@ -201,6 +205,7 @@ def make_record(
                 rollouts=n,
                 twin=None if twin is None else float(twin),
                 successes=None if successes is None else int(successes[i]),
+                twin_successes=None if twin_ok is None else int(twin_ok),
             )
         )
     return StateRecord(

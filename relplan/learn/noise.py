@@ -62,14 +62,25 @@ class NoiseFloor:
         return "state-action pairs" if self.target == "Q" else "states"
 
 
-def twin_pairs(records: Sequence[StateRecord], target: Target) -> tuple[np.ndarray, np.ndarray]:
-    """(y, y'): the targets and their twins, one entry per usable row (see the module doc)."""
+def twin_pairs(
+    records: Sequence[StateRecord], target: Target, drop_unreached: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y, y'): the targets and their twins, one entry per usable row (see the module doc).
+
+    ``drop_unreached`` keeps only the rows that both evaluations reached the goal for (a Q
+    pair whose action has successes in both, a V state with successes somewhere in both),
+    the rows ``fit --drop-unreached`` keeps; the condition is symmetric in the two
+    evaluations. Needs the success counts of both (``successes``, ``twin_successes``)."""
     ys: list[float] = []
     twins: list[float] = []
+    if drop_unreached:
+        _require_twin_successes(records)
     if target == "Q":
         for r in records:
             for a in r.actions:
                 if a.best is not None and a.twin is not None:
+                    if drop_unreached and not (a.successes and a.twin_successes):
+                        continue
                     ys.append(a.best)
                     twins.append(a.twin)
     elif target == "V":
@@ -80,6 +91,10 @@ def twin_pairs(records: Sequence[StateRecord], target: Target) -> tuple[np.ndarr
             # the same action set in both evaluations (else the maxima are not comparable)
             if any((a.best is None) != (a.twin is None) for a in r.actions):
                 continue
+            if drop_unreached and not (
+                any(a.successes for a in tried) and any(a.twin_successes for a in tried)
+            ):
+                continue
             ys.append(max(a.best for a in tried if a.best is not None))
             twins.append(max(a.twin for a in tried if a.twin is not None))
     else:
@@ -87,21 +102,42 @@ def twin_pairs(records: Sequence[StateRecord], target: Target) -> tuple[np.ndarr
     return np.asarray(ys, dtype=np.float64), np.asarray(twins, dtype=np.float64)
 
 
+def _require_twin_successes(records: Sequence[StateRecord]) -> None:
+    for r in records:
+        for a in r.actions:
+            if a.twin is not None and (a.successes is None or a.twin_successes is None):
+                raise LearnError(
+                    f"the twin estimates (episode {r.episode}, step {r.step}) have no success "
+                    "counts, so the unreached rows cannot be left out of the noise floor",
+                    "collect the data again with this relplan (`relplan collect --twin`)",
+                )
+
+
 def noise_floor(
-    records: Sequence[StateRecord], target: Target, sigma2: float | None = None
+    records: Sequence[StateRecord],
+    target: Target,
+    sigma2: float | None = None,
+    drop_unreached: bool = False,
 ) -> NoiseFloor:
     """The noise variance of the ``target`` values of ``records`` and its χ floor.
 
     ``sigma2`` is the variance χ divides by; ``None`` takes the sample variance of the
     targets themselves (``relplan fit`` passes the training targets' σ², as χ_test uses).
-    Raises :class:`LearnError` when no row has a twin estimate.
+    ``drop_unreached``: over the rows both evaluations reached the goal for (see
+    :func:`twin_pairs`). Raises :class:`LearnError` when no row has a twin estimate.
     """
-    y, y2 = twin_pairs(records, target)
+    y, y2 = twin_pairs(records, target, drop_unreached)
     if y.size == 0:
         if not any(r.has_twins for r in records):
             raise LearnError(
                 "no record has twin estimates, so the noise of the targets cannot be measured",
                 "collect the data with `relplan collect --twin`",
+            )
+        if drop_unreached:
+            raise LearnError(
+                "no twinned row was reached by both evaluations, so nothing is left to "
+                "measure the noise on",
+                "collect with more rollouts",
             )
         raise LearnError(
             "no state has comparable twin estimates: in every twinned state the two "

@@ -114,13 +114,18 @@ def fit_model(
     )
     floor_data = test if test is not None else train
     floor = None
-    # Not with drop_unreached: the rows are kept by the first evaluation's success counts,
-    # and the twin evaluation records none, so the pairs left would not be exchangeable
-    # (and σ² is then the kept rows' variance: the floor would be out of scale).
-    if not drop_unreached and any(r.has_twins for r in floor_data.records):
+    # With drop_unreached the floor is over the rows both evaluations reached the goal for
+    # (σ² is then the kept rows' too); twins without success counts (data of an older
+    # relplan) cannot say which those are, and give no floor.
+    if any(r.has_twins for r in floor_data.records):
         try:
-            floor = noise_floor(floor_data.records, "Q" if kind.actions else "V", sigma2=fit.sigma2)
-        except LearnError:  # twins, but no state whose two evaluations tried the same actions
+            floor = noise_floor(
+                floor_data.records,
+                "Q" if kind.actions else "V",
+                sigma2=fit.sigma2,
+                drop_unreached=drop_unreached,
+            )
+        except LearnError:  # no comparable twins, or (dropping) no counts to drop by
             floor = None
     return TrainResult(model, fit, space, d_train, d_test, floor)
 

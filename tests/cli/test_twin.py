@@ -47,6 +47,7 @@ def test_collect_twin_adds_twins_and_changes_nothing_else(data: dict[str, Path])
         for a in t["actions"]:
             n_twins += "twin" in a
             a.pop("twin", None)
+            a.pop("twin_successes", None)
         assert p == t
     assert n_twins > 0
     assert "twin" not in data["test"].read_text()
@@ -83,9 +84,26 @@ def test_fit_prints_the_floor_of_a_twinned_test_set(data: dict[str, Path], tmp_p
     assert r.exit_code == 0 and "noise floor" not in r.output
 
 
-def test_no_floor_when_unreached_rows_are_left_out(data: dict[str, Path], tmp_path: Path) -> None:
+def test_floor_over_the_kept_rows_when_unreached_rows_are_left_out(
+    data: dict[str, Path], tmp_path: Path
+) -> None:
     base = ["fit", str(data["train"]), "-f", "FA", "-o", str(tmp_path / "m")]
     r = invoke(*base, "--test", str(data["twin"]), "--drop-unreached")
     assert r.exit_code == 0, r.output
-    assert FLOOR.pattern not in r.output and "χ ≥" not in r.output
+    found = [m for m in (FLOOR.fullmatch(x.strip()) for x in r.output.splitlines()) if m]
+    assert len(found) == 1, r.output
+    sigma2 = float(re.search(r"σ² of the training targets = ([0-9.e+-]+)", r.output)[1])
+    twins = read_dataset(data["twin"]).records
+    expect = noise_floor(twins, "Q", sigma2=sigma2, drop_unreached=True)
+    assert int(found[0].group(3)) == expect.rows < noise_floor(twins, "Q").rows
+    assert float(found[0].group(2)) == pytest.approx(expect.chi, rel=5e-3)
+    # twins without their success counts (an older relplan's) cannot be dropped by
+    old = tmp_path / "old.jsonl"
+    recs = [json.loads(x) for x in data["twin"].read_text().splitlines()]
+    for rec in recs:
+        for a in rec["actions"]:
+            a.pop("twin_successes", None)
+    old.write_text("".join(json.dumps(rec) + "\n" for rec in recs))
+    r = invoke(*base, "--test", str(old), "--drop-unreached")
+    assert r.exit_code == 0 and "χ ≥" not in r.output
     assert "noise floor: not measured with --drop-unreached" in r.output

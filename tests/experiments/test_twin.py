@@ -140,7 +140,13 @@ def test_library_collects_twins_as_relplan_collect_does(tmp_path: Path) -> None:
     twin = library.collect_episode(toolbox, twin=True, **kw)  # type: ignore[arg-type]
     plain = library.collect_episode(toolbox, **kw)  # type: ignore[arg-type]
     strip = [
-        r | {"actions": [{k: v for k, v in a.items() if k != "twin"} for a in r["actions"]]}
+        r
+        | {
+            "actions": [
+                {k: v for k, v in a.items() if k not in ("twin", "twin_successes")}
+                for a in r["actions"]
+            ]
+        }
         for r in twin.records
     ]
     assert strip == plain.records and strip != twin.records

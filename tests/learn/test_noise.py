@@ -45,7 +45,11 @@ def _collect(task: GroundTask, path: Path, *, twin: bool, seed: int = 3) -> list
 
 def _without_twins(r: StateRecord) -> StateRecord:
     return r.model_copy(
-        update={"actions": [a.model_copy(update={"twin": None}) for a in r.actions]}
+        update={
+            "actions": [
+                a.model_copy(update={"twin": None, "twin_successes": None}) for a in r.actions
+            ]
+        }
     )
 
 
@@ -209,3 +213,33 @@ def test_fit_model_reports_the_test_sets_floor_against_the_training_variance(
         assert own is not None and own.rows == nf.rows
     # a test set without twins: no floor, even if the training data have twins
     assert fit_model(test, FeatureKind.F, test=toolbox_dataset, lambdas=(1.0,)).noise_floor is None
+
+
+def test_dropping_unreached_keeps_the_rows_both_evaluations_reached() -> None:
+    def a(name: str, best: float, twin: float, ok: int, twin_ok: int) -> ActionRecord:
+        return ActionRecord(
+            action=name, best=best, mean=best, rollouts=5, twin=twin, successes=ok,
+            twin_successes=twin_ok,
+        )  # fmt: skip
+
+    recs = [
+        StateRecord(
+            domain="d", domain_hash="h", episode=0, step=0, facts=[],
+            actions=[a("WAIT", 80, 84, 2, 1), a("x", 70, -100, 1, 0), a("y", -100, -100, 0, 0)],
+        ),
+        StateRecord(
+            domain="d", domain_hash="h", episode=0, step=1, facts=[],
+            actions=[a("WAIT", -100, 60, 0, 1)],  # reached by the twin only: left out
+        ),
+    ]  # fmt: skip
+    y, y2 = twin_pairs(recs, "Q", drop_unreached=True)
+    assert y.tolist() == [80] and y2.tolist() == [84]
+    assert twin_pairs(recs, "Q")[0].tolist() == [80, 70, -100, -100]
+    v, v2 = twin_pairs(recs, "V", drop_unreached=True)
+    assert v.tolist() == [80] and v2.tolist() == [84]
+    f = noise_floor(recs, "Q", sigma2=4.0, drop_unreached=True)
+    assert (f.rows, f.noise_var, f.chi) == (1, 8.0, 2.0)
+    bare = [r.model_copy(update={"actions": [x.model_copy(update={"twin_successes": None})
+                                              for x in r.actions]}) for r in recs]  # fmt: skip
+    with pytest.raises(LearnError, match="no success counts"):
+        noise_floor(bare, "Q", drop_unreached=True)
