@@ -23,7 +23,7 @@ import json
 import re
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from pydantic import (
     BaseModel,
@@ -49,6 +49,18 @@ class ConfigError(RelplanError):
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+    # Options added after results were first stored: when false they are left out of the
+    # dump, so the spec hashes (and fingerprints) of specs without them are what they were
+    # before the option existed, and their stored results stay valid.
+    _omit_when_false: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _omit_new_options(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        data: dict[str, Any] = handler(self)
+        for key in self._omit_when_false:
+            if not getattr(self, key):
+                data.pop(key, None)
+        return data
 
 
 def _check_name(value: str) -> str:
@@ -78,22 +90,13 @@ class DatasetPart(_Strict):
     # each action's best return there (`relplan collect --twin`): the test sets' noise
     # floor, `chi_floor` in fits.csv / chi.csv. About doubles the part's collection time.
     twin: bool = False
+    _omit_when_false: ClassVar[tuple[str, ...]] = ("twin",)
 
     @model_validator(mode="after")
     def _one_size(self) -> DatasetPart:
         if (self.episodes is None) == (self.states is None):
             raise ValueError("give exactly one of `episodes` or `states`")
         return self
-
-    @model_serializer(mode="wrap")
-    def _omit_no_twin(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        # `twin = false` is left out of the dump, so the spec hashes (and fingerprints) of
-        # parts without twins are what they were before the option existed: their episodes
-        # already collected stay valid.
-        data: dict[str, Any] = handler(self)
-        if not self.twin:
-            data.pop("twin", None)
-        return data
 
 
 class DatasetSpec(_Strict):
@@ -128,6 +131,7 @@ class FitSpec(_Strict):
     # target is the return of failed rollouts, not a distance to the goal. Needs data with
     # success counts (every dataset the runner collects has them).
     drop_unreached: bool = False
+    _omit_when_false: ClassVar[tuple[str, ...]] = ("drop_unreached",)
     description: str = ""
 
     @field_validator("features", mode="before")
@@ -149,16 +153,6 @@ class FitSpec(_Strict):
         if isinstance(self.choose, float) and self.choose <= 0:
             raise ValueError("a fixed λ must be positive")
         return self
-
-    @model_serializer(mode="wrap")
-    def _omit_keep_unreached(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        # `drop_unreached = false` is left out of the dump (as DatasetPart's `twin`), so the
-        # spec hashes of fits without it are what they were before the option existed:
-        # their stored results, and the planning runs that use their models, stay valid.
-        data: dict[str, Any] = handler(self)
-        if not self.drop_unreached:
-            data.pop("drop_unreached", None)
-        return data
 
 
 class PlannerSpec(_Strict):
