@@ -9,6 +9,7 @@ import importlib
 import sys
 
 from relplan.cli.app import app
+from relplan.cli.common import is_interrupt
 
 COMMANDS = [
     "validate",
@@ -29,22 +30,6 @@ for _name in COMMANDS:
     importlib.import_module(f"relplan.cli.{_name}")
 
 
-def is_interrupt(exc: BaseException) -> bool:
-    """``exc`` is, or was caused by, a KeyboardInterrupt.
-
-    numba's dispatcher turns an exception raised while it calls back into Python into a
-    SystemError ("returned a result with an exception set") chained to it, so a Ctrl-C that
-    lands inside a rollout kernel call arrives as such a SystemError."""
-    seen: set[int] = set()
-    cur: BaseException | None = exc
-    while cur is not None and id(cur) not in seen:
-        if isinstance(cur, KeyboardInterrupt):
-            return True
-        seen.add(id(cur))
-        cur = cur.__cause__ or cur.__context__
-    return False
-
-
 def main() -> None:
     try:
         app()
@@ -55,4 +40,4 @@ def main() -> None:
         sys.exit(130)
 
 
-__all__ = ["app", "main"]
+__all__ = ["app", "is_interrupt", "main"]

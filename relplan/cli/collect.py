@@ -11,7 +11,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import ground_or_exit
+from relplan.cli.common import ground_or_exit, is_interrupt
 from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import DatasetWriter
 from relplan.learn.errors import LearnError
@@ -26,7 +26,7 @@ class _StopRequest:
     and exit 1 instead of a clean stop. So the first signal only sets a flag, and
     :meth:`check` (called between steps) raises KeyboardInterrupt from plain Python code.
     A second signal raises at once, for the impatient; that one may surface as a
-    SystemError, which :func:`relplan.cli.is_interrupt` recognises.
+    SystemError, which :func:`relplan.cli.common.is_interrupt` recognises.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -152,8 +152,6 @@ def collect_command(
             except KeyboardInterrupt:
                 interrupted = True
             except SystemError as exc:
-                from relplan.cli import is_interrupt  # here: the package imports this module
-
                 if not is_interrupt(exc):
                     raise
                 interrupted = True

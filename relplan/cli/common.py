@@ -62,7 +62,9 @@ def _source(file: str) -> str | None:
 def sigterm_as_interrupt() -> Iterator[None]:
     """Within the block, SIGTERM (a job scheduler's, ``kill``) raises KeyboardInterrupt
     like Ctrl-C, so that ``finally`` blocks run: a worker pool is shut down instead of
-    left behind when the main process dies. Outside the main thread it does nothing."""
+    left behind when the main process dies. Outside the main thread it does nothing.
+    Raised inside numba's rollout kernel, the interrupt arrives as a SystemError:
+    catch with :func:`is_interrupt`."""
 
     def handler(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -75,4 +77,21 @@ def sigterm_as_interrupt() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        # None: the old handler was not installed from Python; the default is the best guess
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
+def is_interrupt(exc: BaseException) -> bool:
+    """``exc`` is, or was caused by, a KeyboardInterrupt.
+
+    numba's dispatcher turns an exception raised while it calls back into Python into a
+    SystemError ("returned a result with an exception set") chained to it, so a Ctrl-C that
+    lands inside a rollout kernel call arrives as such a SystemError."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False

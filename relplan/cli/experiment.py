@@ -12,7 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import sigterm_as_interrupt
+from relplan.cli.common import is_interrupt, sigterm_as_interrupt
 
 
 class ExecutorChoice(StrEnum):
@@ -167,7 +167,9 @@ def experiment(
             escape(exc.message),
             (exc.hint + "; " if exc.hint else "") + "finished tasks are kept: rerun to resume",
         ) from None
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not is_interrupt(exc):  # a SystemError that is not numba's wrapped Ctrl-C
+            raise
         err.print(f"interrupted: finished tasks are in {out_dir}; rerun to resume", markup=False)
         raise typer.Exit(130) from None
     if not quiet:
