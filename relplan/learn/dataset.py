@@ -144,6 +144,17 @@ class StateRecord(BaseModel):
         always has a twin somewhere; final states (no actions) never have twins."""
         return any(a.twin is not None for a in self.actions)
 
+    @property
+    def reached(self) -> bool:
+        """Some rollout from this state reached the goal (by the success counts)."""
+        return any(a.successes for a in self.actions)
+
+    @property
+    def counted(self) -> bool:
+        """Every action with rollouts carries its success count (data of a relplan that
+        records them; ``drop_unreached`` needs them). True for a state without actions."""
+        return all(a.successes is not None for a in self.actions if a.rollouts > 0)
+
 
 def fact_key(text: str) -> str:
     """A fact's text without its duration: ``(grasping A1 Handle)=0.5`` -> ``(grasping A1 Handle)``.

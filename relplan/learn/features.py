@@ -262,7 +262,7 @@ class FeatureSpace:
             return Design(X, np.asarray(ys, dtype=np.float64), groups, acts, dropped)
         keep = [ri for ri, r in enumerate(records) if r.value() is not None]
         if drop_unreached:
-            reached = [ri for ri in keep if any(a.successes for a in records[ri].actions)]
+            reached = [ri for ri in keep if records[ri].reached]
             dropped = len(keep) - len(reached)
             keep = reached
         if not keep and dropped:
@@ -288,13 +288,12 @@ def _all_unreached(what: str, row: str) -> LearnError:
 
 def _require_successes(records: Sequence[StateRecord], what: str) -> None:
     for r in records:
-        for a in r.actions:
-            if a.rollouts > 0 and a.successes is None:
-                raise LearnError(
-                    f"the {what} has no success counts (state at episode {r.episode}, step "
-                    f"{r.step}), so unreached targets cannot be told apart",
-                    "collect the data again with this relplan (it records them), or keep every row",
-                )
+        if not r.counted:
+            raise LearnError(
+                f"the {what} has no success counts (state at episode {r.episode}, step "
+                f"{r.step}), so unreached targets cannot be told apart",
+                "collect the data again with this relplan (it records them), or keep every row",
+            )
 
 
 def _csr(cols: Sequence[np.ndarray], n_features: int) -> sp.csr_matrix:

@@ -216,6 +216,4 @@ def has_success_counts(ds: Dataset) -> bool:
     with dead-end exploration a handful of doomed states at the failure value otherwise
     dominate the least-squares fit of the linear models, and planning with them fails
     (docs/heuristics.md); older data without counts are fitted whole."""
-    return any(r.actions for r in ds.records) and all(
-        a.successes is not None for r in ds.records for a in r.actions if a.rollouts > 0
-    )
+    return any(r.actions for r in ds.records) and all(r.counted for r in ds.records)

@@ -91,9 +91,7 @@ def twin_pairs(
             # the same action set in both evaluations (else the maxima are not comparable)
             if any((a.best is None) != (a.twin is None) for a in r.actions):
                 continue
-            if drop_unreached and not (
-                any(a.successes for a in tried) and any(a.twin_successes for a in tried)
-            ):
+            if drop_unreached and not (r.reached and any(a.twin_successes for a in tried)):
                 continue
             ys.append(max(a.best for a in tried if a.best is not None))
             twins.append(max(a.twin for a in tried if a.twin is not None))
