@@ -171,9 +171,19 @@ def toolbox_states(n: int) -> tuple[object, BatchState]:
     return task, bs.take(np.arange(n) % len(bs))
 
 
-def bench_eval(quick: bool) -> list[dict]:
+def text_records(task, bs: BatchState, m: int) -> list[StateRecord]:  # noqa: ANN001
+    """The baselines' path: the first ``m`` states as dataset records (facts as text)."""
+    return [
+        StateRecord(
+            domain="t", domain_hash="t", episode=0, step=0,
+            facts=state_facts(task, bs.state(b)),
+        )
+        for b in range(m)
+    ]  # fmt: skip
+
+
+def bench_eval(quick: bool, task, big: BatchState) -> list[dict]:  # noqa: ANN001
     rows = []
-    task, big = toolbox_states(10_000)
     # a model on real toolbox data (values do not matter for speed, the mapping does)
     recs = []
     for b in range(400):
@@ -200,13 +210,7 @@ def bench_eval(quick: bool) -> list[dict]:
         m = min(n, 300 if quick else 1_000)
 
         def naive(m: int = m, bs: BatchState = bs) -> np.ndarray:
-            rs = [
-                StateRecord(
-                    domain="t", domain_hash="t", episode=0, step=0,
-                    facts=state_facts(task, bs.state(b)),
-                )
-                for b in range(m)
-            ]  # fmt: skip
+            rs = text_records(task, bs, m)
             return model.space.encode_states(rs) @ model.coef + model.intercept
 
         base_rate = m / best_of(naive, 1)
@@ -226,9 +230,8 @@ def bench_eval(quick: bool) -> list[dict]:
     return rows
 
 
-def bench_eval_q(quick: bool) -> list[dict]:
+def bench_eval_q(quick: bool, task, big: BatchState) -> list[dict]:  # noqa: ANN001
     rows = []
-    task, big = toolbox_states(10_000)
     sim = make_simulator(task)
     app_all = sim.applicable(big)
     recs = []
@@ -268,13 +271,7 @@ def bench_eval_q(quick: bool) -> list[dict]:
                 app: np.ndarray = app,
                 model=model,  # noqa: ANN001
             ) -> np.ndarray:
-                rs = [
-                    StateRecord(
-                        domain="t", domain_hash="t", episode=0, step=0,
-                        facts=state_facts(task, bs.state(b)),
-                    )
-                    for b in range(m)
-                ]  # fmt: skip
+                rs = text_records(task, bs, m)
                 pairs = [
                     (b, task.decisions[d].name) for b in range(m) for d in np.flatnonzero(app[b])
                 ]
@@ -310,7 +307,8 @@ def main() -> None:
         f"Cholesky-per-λ baseline {fit['baseline_cholesky_cv_seconds']:.2f} s, "
         f"speedup {fit['speedup']:.1f}x"
     )
-    evals = bench_eval(args.quick)
+    task, big = toolbox_states(10_000)  # real toolbox states, shared by both evaluations
+    evals = bench_eval(args.quick, task, big)
     for r in evals:
         print(
             f"{r['what']}: {r['states_per_second']:,.0f} states/s "
@@ -318,7 +316,7 @@ def main() -> None:
             f"text-encoding baseline {r['baseline_states_per_second']:,.0f} states/s, "
             f"speedup {r['speedup']:.0f}x"
         )
-    q_evals = bench_eval_q(args.quick)
+    q_evals = bench_eval_q(args.quick, task, big)
     for r in q_evals:
         print(
             f"{r['what']}: {r['states_per_second']:,.0f} states/s; per-pair text-encoding "
