@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
 
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask, ground
 from relplan.lang import load_file, load_text
@@ -37,3 +41,33 @@ def task_from_text(text: str) -> GroundTask:
 def domain_task(path: Path) -> GroundTask:
     """A domain file's grounded task, grounded once per test session."""
     return load_task(path)
+
+
+class StrictRunner(CliRunner):
+    """A CliRunner that lets exceptions through: a crash fails the test with its traceback
+    instead of passing as exit code 1 (CliRunner's default catches it)."""
+
+    def invoke(self, *args, catch_exceptions: bool = False, **kwargs):  # type: ignore[override]
+        return super().invoke(*args, catch_exceptions=catch_exceptions, **kwargs)
+
+
+@functools.cache
+def optimal_decisions(path: Path, samples: int = 400) -> tuple[float, float, int]:
+    """(mean, sd, minimum) of the number of decisions an optimal policy takes on a domain
+    file: the exact solver's expectation and minimum, and the sd of ``samples`` sampled
+    optimal trajectories (seed 0; on toolbox 13.56, 1.03, 13)."""
+    from relplan.plan.exact import solve
+
+    sol = solve(domain_task(path))
+    rng = np.random.default_rng(0)
+    lengths = [len(sol.sample_trajectory(rng).steps) for _ in range(samples)]
+    return sol.expected_decisions, float(np.std(lengths, ddof=1)), sol.min_decisions
+
+
+def near_optimal_steps(path: Path, episodes: int, z: float = 3.29) -> tuple[int, float]:
+    """Bounds on the mean number of decisions over ``episodes`` episodes of a planner that
+    plays optimally: from the minimum to the expectation plus ``z`` standard errors (a
+    planner that plays optimally exceeds it with probability 0.0005 for z = 3.29, in the
+    normal approximation)."""
+    mean, sd, least = optimal_decisions(path)
+    return least, mean + z * sd / math.sqrt(episodes)

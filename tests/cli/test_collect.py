@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 import relplan.cli.collect as collect_cli
 from relplan.cli import app
@@ -16,7 +16,7 @@ from relplan.learn.dataset import read_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def run(*args: str):

@@ -11,13 +11,13 @@ import time
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "experiments" / "smoke.toml"
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_smoke_serial_then_resume(tmp_path: Path) -> None:

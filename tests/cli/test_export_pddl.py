@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_writes_domain_and_problem(tmp_path: Path) -> None:

@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 import relplan.cli.fmt as fmt_module
 from relplan.cli import app
 from relplan.lang.format import comments_of
 
 ROOT = Path(__file__).resolve().parents[2]
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 UGLY = """\
 # a comment that must survive

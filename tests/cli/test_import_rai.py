@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 from relplan.lang.load import load_file
 
 DATA = Path(__file__).resolve().parents[1] / "interop" / "data"
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_writes_a_file_that_validates(tmp_path: Path) -> None:

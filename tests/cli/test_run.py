@@ -6,13 +6,13 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner, near_optimal_steps
 
 from relplan.cli import app
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 TOOLBOX = str(DOMAINS / "toolbox.rules")
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def _json(args: list[str]) -> dict:
@@ -83,7 +83,9 @@ def test_exact_heuristic_run() -> None:
          "--first-action", "round-robin", "--rollouts", "30", "--episodes", "3", "--seed", "2"]
     )  # fmt: skip
     assert report["success_rate"] == 1.0
-    assert report["mean_steps"] < 17
+    # within what an optimal planner gives over 3 episodes (13.56 + 3.29 * 1.03 / sqrt(3))
+    least, most = near_optimal_steps(DOMAINS / "toolbox.rules", episodes=3)
+    assert least <= report["mean_steps"] <= most
 
 
 @pytest.mark.parametrize(

@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 DOMAINS = ROOT / "domains"
 LOOPING = ROOT / "tests" / "sim" / "fixtures" / "looping.rules"
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def simulate(*args: str) -> dict:

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 from relplan.learn.dataset import read_dataset
@@ -15,7 +15,7 @@ from relplan.learn.noise import noise_floor
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 FLOOR = re.compile(
     r"noise floor of the (test|training) targets: χ ≥ ([0-9.e-]+) \((\d+) (states|state-action "
     r"pairs) with twin estimates\)"

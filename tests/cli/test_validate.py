@@ -6,13 +6,13 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 TOOLBOX = ROOT / "domains" / "toolbox.rules"
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 BAD = """\
 domain d
