@@ -10,6 +10,7 @@ from relplan.lang.load import load_text
 from relplan.plan.episode import RunSummary, episode_seeds, run_episode, run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.random_policy import RandomPlanner
+from relplan.sim import reference as R
 
 # `step` walks a counter up; `stall` does nothing useful; WAIT off, so once the counter is
 # at its end nothing is applicable and the episode is stuck (unless the goal holds).
@@ -54,7 +55,18 @@ def test_explore_always_random_and_recorded(counter):
     planner = MCPlanner(counter, MCOptions(rollouts=10))
     res = run_episode(counter, planner, seed=3, explore=1.0)
     assert all(r.explored for r in res.records)
-    assert res.success or res.dead_end or res.truncated
+    # counter is deterministic: replayed through the reference interpreter, the recorded
+    # actions were applicable and give the recorded states, rewards, return and ending
+    draws = R.RngDraws(np.random.default_rng(0))
+    state, ret, discount = R.reset(counter, draws), 0.0, 1.0
+    for rec in res.records:
+        assert rec.state.facts == state.facts and rec.action in R.applicable(counter, state)
+        st = R.step(counter, state, rec.action, draws)
+        assert rec.reward == st.reward
+        ret, discount, state = ret + discount * st.reward, discount * 0.5, st.state
+    assert (res.success, res.dead_end, res.truncated) == (st.success, st.dead_end, st.truncated)
+    assert res.steps == len(res.records) and res.return_ == pytest.approx(ret)
+    assert res.final_state is not None and res.final_state.facts == state.facts
     none = run_episode(counter, planner, seed=3, explore=0.0)
     assert not any(r.explored for r in none.records)
     with pytest.raises(ValueError, match="explore"):

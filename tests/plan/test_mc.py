@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testsupport import DOMAINS, near_optimal_steps
 
 from relplan.plan.episode import run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner, RolloutOptions, Rollouts, decision_from_returns
@@ -143,15 +144,17 @@ def test_options_are_validated():
 
 
 def test_exact_heuristic_depth_one_plays_near_optimally(toolbox):
-    exact = pytest.importorskip("relplan.plan.exact")
+    pytest.importorskip("relplan.plan.exact")
     from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
     h = make_heuristic("exact", HeuristicRequest(task=toolbox))
     opts = MCOptions(rollouts=40, depth=1, backup="mean", first_action="round-robin")
     summary = run_episodes(toolbox, MCPlanner(toolbox, opts, h), episodes=4, seed=11)
     assert summary.success_rate == 1.0
-    expected = exact.solve(toolbox).expected_decisions
-    assert abs(summary.mean_steps - expected) <= 2.0
+    # an optimal planner's mean over 4 episodes: 13.56 +- 1.03 / 2, at least 13
+    least, most = near_optimal_steps(DOMAINS / "toolbox.rules", episodes=4)
+    assert all(e.steps >= least for e in summary.episodes)
+    assert least <= summary.mean_steps <= most
 
 
 def test_mc_beats_random_on_toolbox(toolbox):

@@ -73,4 +73,13 @@ def test_many_episodes_span_batches() -> None:
     a = run_random_episodes(sim, 1500, seed=4)
     b = run_random_episodes(sim, 1500, seed=4)
     assert len(a) == 1500 and [e.to_json() for e in a] == [e.to_json() for e in b]
-    assert all(e.success or e.dead_end or e.truncated for e in a)
+    # each episode ends one way: the goal (never in fewer decisions than the optimum, 13),
+    # a dead end, or else the horizon (after exactly 100 decisions); WAIT is on: never stuck
+    horizon = task.options.horizon
+    for e in a:
+        assert [e.success, e.dead_end, e.truncated].count(True) == 1 and not e.stuck
+        assert e.decisions <= horizon
+        assert e.truncated == (e.decisions == horizon and not (e.success or e.dead_end))
+        assert not e.success or e.decisions >= 13
+    ends = {k: sum(e.outcome == k for e in a) for k in ("success", "dead end", "horizon")}
+    assert ends["success"] > 0 and ends["dead end"] > 0, ends  # random play meets both
