@@ -342,8 +342,11 @@ def test_unreachable_goal() -> None:
 
 @pytest.mark.parametrize("name", sorted(p.name for p in DOMAINS.glob("*.rules")))
 def test_every_domain_solves_consistently(name: str) -> None:
+    task = _domain(name)
+    if task.n_facts > 400:  # domains/delivery.rules: millions of states, by design
+        pytest.skip(f"{name}: {task.n_facts} facts, built to be too large for the solver")
     try:
-        sol = solve(_domain(name), max_states=60_000)
+        sol = solve(task, max_states=60_000)
     except StateSpaceTooLarge:
         pytest.skip(f"{name}: more than 60,000 states")
     assert 0.0 <= sol.success_probability <= 1.0

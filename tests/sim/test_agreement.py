@@ -90,20 +90,24 @@ def replay(task: GroundTask, n: int, seed: int) -> dict[str, int]:
 
 EPISODES = 1000
 BATCHES = 4
+# The reference interpreter is slow on big tasks (domains/delivery.rules: 442 facts, about
+# 70 decisions per random episode): there, 200 episodes keep the test within seconds.
+BIG_FACTS, BIG_EPISODES = 300, 200
 
 
 @pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: str(p.relative_to(DOMAINS)))
 def test_fast_engine_agrees_with_reference(path: Path) -> None:
     task = load_task(path)
-    per = EPISODES // BATCHES
+    episodes = EPISODES if task.n_facts <= BIG_FACTS else BIG_EPISODES
+    per = episodes // BATCHES
     total = {"success": 0, "dead_end": 0, "truncated": 0, "decisions": 0}
     for k in range(BATCHES):
         stats = replay(task, per, seed=1000 * k + 7)
         for key in total:
             total[key] += stats[key]
     # Every episode ended, one way or another, and decisions were really taken.
-    assert total["success"] + total["dead_end"] + total["truncated"] == EPISODES
-    assert total["decisions"] >= EPISODES
+    assert total["success"] + total["dead_end"] + total["truncated"] == episodes
+    assert total["decisions"] >= episodes
 
 
 EDGE = FIXTURES / "edge-cases.rules"
