@@ -10,6 +10,7 @@ import typer
 from relplan.cli.app import app, out
 from relplan.cli.common import Format, print_diagnostics
 from relplan.lang.load import load_file
+from relplan.lint import lint_file
 
 
 @app.command()
@@ -17,12 +18,15 @@ def validate(
     files: list[Path] = typer.Argument(..., help="Rules files to check.", show_default=False),
     format: Format = typer.Option(Format.text, "--format", help="text or json."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Hide warnings."),
+    lint: bool = typer.Option(
+        True, "--lint/--no-lint", help="Also run the lints (RP4xx warnings)."
+    ),
 ) -> None:
-    """Parse and check rules files; exit 1 if any has an error."""
+    """Parse and check rules files (and lint them); exit 1 if any has an error."""
     reports = []
     any_error = False
     for path in files:
-        result = load_file(path)
+        result = lint_file(path) if lint else load_file(path)
         any_error |= not result.ok
         if format is Format.json:
             reports.append(

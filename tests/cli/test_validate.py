@@ -58,7 +58,9 @@ def test_error_has_location_source_caret_and_hint(tmp_path: Path) -> None:
 def test_warnings_do_not_fail_and_quiet_hides_them(tmp_path: Path) -> None:
     f = tmp_path / "warn.rules"
     f.write_text(
-        BAD.replace("(fre A)", "(free A)").replace("(free agent)", "(free agent) (x agent)")
+        BAD.replace("(fre A)", "(free A)")
+        .replace("(free agent)", "(free agent) (x agent)")
+        .replace("goal {", "start { (free A) }\ngoal {")  # a reachable goal: no RP404 lint
     )
     result = _run(str(f))
     assert result.exit_code == 0
