@@ -61,7 +61,9 @@ def run(
         "(default: full rollouts; 5 for mc / 0 for uct when a heuristic is named).",
     ),
     heuristic: str = typer.Option(
-        "none", "--heuristic", help="Heuristic name (none, exact, ridge-F, ...)."
+        "none",
+        "--heuristic",
+        help="Heuristic name (none, exact, goal-count, hmax, hadd, hff, ridge-F, ...).",
     ),
     model: Path | None = typer.Option(None, "--model", help="Model file for a learned heuristic."),
     data: Path | None = typer.Option(None, "--data", help="Training data for a learned heuristic."),

@@ -80,6 +80,11 @@ HeuristicFactory = Callable[[str, HeuristicRequest], Heuristic]
 BUILTIN_HEURISTICS: dict[str, str] = {
     "none": "relplan.plan.heuristic:make_none_heuristic",
     "exact": "relplan.plan.heuristic:make_exact_heuristic",
+    # delete relaxation of the all-outcomes determinisation (relplan.plan.relaxation)
+    "goal-count": "relplan.plan.relaxed_heuristic:make_relaxed_heuristic",
+    "hmax": "relplan.plan.relaxed_heuristic:make_relaxed_heuristic",
+    "hadd": "relplan.plan.relaxed_heuristic:make_relaxed_heuristic",
+    "hff": "relplan.plan.relaxed_heuristic:make_relaxed_heuristic",
     "ridge-F": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FF2": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FA": "relplan.learn.heuristic:make_ridge_heuristic",

@@ -138,3 +138,36 @@ def test_chaining_loop_is_a_clear_error(tmp_path: Path) -> None:
 def test_explore_runs_random_actions() -> None:
     report = _json([TOOLBOX, "--rollouts", "5", "--episodes", "1", "--explore", "1.0", "--trace"])
     assert all(step["explored"] for step in report["episodes"][0]["trace"])
+
+
+NO_GOAL = """
+domain nogoal
+types { item }
+objects { A : item }
+predicates { (done item) }
+options { wait = off }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule fix { X: item { (done X)! } { (done X) } }
+start { }
+"""
+
+
+def test_relaxed_heuristic_run() -> None:
+    report = _json([TOOLBOX, "--heuristic", "hff", "--rollouts", "20", "--episodes", "2"])
+    assert report["heuristic"] == "hff" and report["depth"] == 5
+    assert report["success_rate"] == 1.0
+
+
+def test_heuristic_that_does_not_apply_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "nogoal.rules"
+    path.write_text(NO_GOAL)
+    result = runner.invoke(
+        app, ["run", str(path), "--heuristic", "hff", "--episodes", "1"], catch_exceptions=False
+    )
+    assert result.exit_code == 1, result.output
+    assert (
+        "heuristic 'hff' does not apply to task 'nogoal': the task has no goal literal, "
+        "so there is no distance to estimate" in result.output
+    )
+    assert "give the task a goal { ... }, or use --heuristic none" in result.output
+    assert "Traceback" not in result.output
