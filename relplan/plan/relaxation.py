@@ -95,6 +95,7 @@ class RelaxedTables(NamedTuple):
     fact_op: np.ndarray
     free_ops: np.ndarray  # operators without preconditions
     goal: np.ndarray  # (G,) int64 extended fact ids
+    is_goal: np.ndarray  # (F_ext,) bool
 
 
 def metric_weights(task: GroundTask, metric: str) -> tuple[float, float]:
@@ -148,6 +149,7 @@ def compile_relaxed(
         fact_op=fact_op,
         free_ops=np.array([o for o, op in enumerate(ops) if not op.pre], dtype=np.int64),
         goal=np.asarray(det.goal, dtype=np.int64),
+        is_goal=np.isin(np.arange(det.n_facts), det.goal),
     )
 
 
@@ -168,7 +170,7 @@ class Scratch(NamedTuple):
     heap_v: np.ndarray  # heap values (fact ids)
     mark_f: np.ndarray  # (F_ext,) bool (h_FF extraction)
     mark_o: np.ndarray  # (O,) bool
-    stack: np.ndarray  # (F_ext,) int64
+    stack: np.ndarray  # (F_ext,) int64 (the current cost's facts; h_FF's open facts)
 
 
 @njit(cache=True, nogil=True)
@@ -234,23 +236,25 @@ def _pop_into(hk, hv, n):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def set_state(t: RelaxedTables, s: Scratch, facts, timers) -> None:  # pragma: no cover
     """Which extended facts hold in the state (``s.true0``)."""
+    true0, neg_src, run_src = s.true0, t.neg_src, t.run_src
     nf = t.n_facts
+    nn = neg_src.shape[0]
     for f in range(nf):
-        s.true0[f] = facts[f]
-    nn = t.neg_src.shape[0]
+        true0[f] = facts[f]
     for i in range(nn):
-        s.true0[nf + i] = not facts[t.neg_src[i]]
-    for j in range(t.run_src.shape[0]):
-        a = t.run_src[j]
-        s.true0[nf + nn + j] = facts[a] and timers[a] > 0.0
+        true0[nf + i] = not facts[neg_src[i]]
+    for j in range(run_src.shape[0]):
+        a = run_src[j]
+        true0[nf + nn + j] = facts[a] and timers[a] > 0.0
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _op_cost(t, timers, o):  # pragma: no cover - compiled
-    c = t.op_cost[o]
-    a = t.op_timer[o]
-    if a >= 0 and t.w_time != 0.0:
-        c += t.w_time * timers[a]
+def _op_cost(op_cost, op_timer, w_time, timers, o):  # pragma: no cover - compiled
+    # (arrays, not the tables: passing the tuple costs a reference count per array per call)
+    c = op_cost[o]
+    a = op_timer[o]
+    if a >= 0 and w_time != 0.0:
+        c += w_time * timers[a]
     return c
 
 
@@ -260,74 +264,101 @@ def explore(t: RelaxedTables, s: Scratch, timers, additive: bool) -> float:  # p
     the goal; fills ``s.dist``, ``s.sup`` and ``s.order`` for the facts settled."""
     if not t.goal_ok:
         return np.inf
-    hk, hv = s.heap_k, s.heap_v
+    # locals, so that the loops below do not touch the tuples
+    true0, dist, done, sup = s.true0, s.dist, s.done, s.sup
+    unsat, val, order, hk, hv = s.unsat, s.val, s.order, s.heap_k, s.heap_v
+    npre, add_ptr, add = t.op_npre, t.op_add_ptr, t.op_add
+    use_ptr, use = t.fact_op_ptr, t.fact_op
+    goal, is_goal = t.goal, t.is_goal
+    op_cost, op_timer, w_time = t.op_cost, t.op_timer, t.w_time
+    # Facts settle in cost order: those at the current cost ``cur`` wait on a stack (what
+    # holds in the state, and what zero-cost operators such as world rules add), the
+    # others in a binary heap. Both only take a fact whose cost just went down.
+    stack = s.stack
+    top = 0
     n = 0
     for f in range(t.n_ext):
-        s.done[f] = False
-        s.sup[f] = -1
-        if s.true0[f]:
-            s.dist[f] = 0.0
-            n = _push(hk, hv, n, 0.0, f)
+        done[f] = False
+        sup[f] = -1
+        if true0[f]:
+            dist[f] = 0.0
+            stack[top] = f
+            top += 1
         else:
-            s.dist[f] = np.inf
-    n_ops = t.op_npre.shape[0]
-    for o in range(n_ops):
-        s.unsat[o] = t.op_npre[o]
-        s.val[o] = 0.0
-        s.order[o] = -1
+            dist[f] = np.inf
     g_left = 0
-    for i in range(t.goal.shape[0]):
-        if not s.true0[t.goal[i]]:
+    for i in range(goal.shape[0]):
+        if not true0[goal[i]]:
             g_left += 1
     if g_left == 0:
         return 0.0
+    for o in range(npre.shape[0]):
+        unsat[o] = npre[o]
+        val[o] = 0.0
+        order[o] = -1
     enabled = 0
-    for i in range(t.free_ops.shape[0]):  # operators without preconditions
-        o = t.free_ops[i]
-        s.order[o] = enabled
+    free = t.free_ops
+    for i in range(free.shape[0]):  # operators without preconditions
+        o = free[i]
+        order[o] = enabled
         enabled += 1
-        c = _op_cost(t, timers, o)
-        for j in range(t.op_add_ptr[o], t.op_add_ptr[o + 1]):
-            q = t.op_add[j]
-            if c < s.dist[q]:
-                s.dist[q] = c
-                s.sup[q] = o
-                n = _push(hk, hv, n, c, q)
-    while n > 0:
-        d = hk[0]
-        f = hv[0]
-        n = _pop_into(hk, hv, n)
-        if s.done[f] or d > s.dist[f]:
+        c = _op_cost(op_cost, op_timer, w_time, timers, o)
+        for j in range(add_ptr[o], add_ptr[o + 1]):
+            q = add[j]
+            if c < dist[q]:
+                dist[q] = c
+                sup[q] = o
+                if c == 0.0:
+                    stack[top] = q
+                    top += 1
+                else:
+                    n = _push(hk, hv, n, c, q)
+    cur = 0.0
+    while True:
+        if top > 0:
+            top -= 1
+            f = stack[top]
+            d = cur
+        elif n > 0:
+            d = hk[0]
+            f = hv[0]
+            n = _pop_into(hk, hv, n)
+            cur = d
+        else:
+            break
+        if done[f] or d > dist[f]:
             continue
-        s.done[f] = True
-        if not s.true0[f]:
-            for i in range(t.goal.shape[0]):
-                if t.goal[i] == f:
-                    g_left -= 1
+        done[f] = True
+        if is_goal[f] and not true0[f]:
+            g_left -= 1
             if g_left == 0:
                 break
-        for j in range(t.fact_op_ptr[f], t.fact_op_ptr[f + 1]):
-            o = t.fact_op[j]
+        for j in range(use_ptr[f], use_ptr[f + 1]):
+            o = use[j]
             if additive:
-                s.val[o] += d
-            elif d > s.val[o]:
-                s.val[o] = d
-            s.unsat[o] -= 1
-            if s.unsat[o] == 0:
-                s.order[o] = enabled
+                val[o] += d
+            elif d > val[o]:
+                val[o] = d
+            unsat[o] -= 1
+            if unsat[o] == 0:
+                order[o] = enabled
                 enabled += 1
-                c = s.val[o] + _op_cost(t, timers, o)
-                for k in range(t.op_add_ptr[o], t.op_add_ptr[o + 1]):
-                    q = t.op_add[k]
-                    if c < s.dist[q]:
-                        s.dist[q] = c
-                        s.sup[q] = o
-                        n = _push(hk, hv, n, c, q)
+                c = val[o] + _op_cost(op_cost, op_timer, w_time, timers, o)
+                for k in range(add_ptr[o], add_ptr[o + 1]):
+                    q = add[k]
+                    if c < dist[q]:
+                        dist[q] = c
+                        sup[q] = o
+                        if c == cur:
+                            stack[top] = q
+                            top += 1
+                        else:
+                            n = _push(hk, hv, n, c, q)
     if g_left > 0:
         return np.inf
     h = 0.0
-    for i in range(t.goal.shape[0]):
-        d = s.dist[t.goal[i]]
+    for i in range(goal.shape[0]):
+        d = dist[goal[i]]
         if additive:
             h += d
         elif d > h:
@@ -339,31 +370,31 @@ def explore(t: RelaxedTables, s: Scratch, timers, additive: bool) -> float:  # p
 def extract_plan(t: RelaxedTables, s: Scratch, timers) -> float:  # pragma: no cover
     """h_FF after an additive :func:`explore`: mark the relaxed plan's operators
     (``s.mark_o``) backwards from the goal through the best supporters; returns their cost."""
-    for f in range(t.n_ext):
-        s.mark_f[f] = False
-    for o in range(t.op_npre.shape[0]):
-        s.mark_o[o] = False
+    op_cost, op_timer, w_time = t.op_cost, t.op_timer, t.w_time
+    pre_ptr, pre, goal = t.op_pre_ptr, t.op_pre, t.goal
+    true0, sup, mark_f, mark_o, stack = s.true0, s.sup, s.mark_f, s.mark_o, s.stack
+    mark_f[:] = False
+    mark_o[:] = False
     top = 0
-    for i in range(t.goal.shape[0]):
-        g = t.goal[i]
-        if not s.true0[g] and not s.mark_f[g]:
-            s.mark_f[g] = True
-            s.stack[top] = g
+    for i in range(goal.shape[0]):
+        g = goal[i]
+        if not true0[g] and not mark_f[g]:
+            mark_f[g] = True
+            stack[top] = g
             top += 1
     h = 0.0
     while top > 0:
         top -= 1
-        f = s.stack[top]
-        o = s.sup[f]
-        if s.mark_o[o]:
+        o = sup[stack[top]]
+        if mark_o[o]:
             continue
-        s.mark_o[o] = True
-        h += _op_cost(t, timers, o)
-        for j in range(t.op_pre_ptr[o], t.op_pre_ptr[o + 1]):
-            p = t.op_pre[j]
-            if not s.true0[p] and not s.mark_f[p]:
-                s.mark_f[p] = True
-                s.stack[top] = p
+        mark_o[o] = True
+        h += _op_cost(op_cost, op_timer, w_time, timers, o)
+        for j in range(pre_ptr[o], pre_ptr[o + 1]):
+            p = pre[j]
+            if not true0[p] and not mark_f[p]:
+                mark_f[p] = True
+                stack[top] = p
                 top += 1
     return h
 
