@@ -60,8 +60,11 @@ class _StopRequest:
 
 @app.command("collect")
 def collect_command(
-    file: Path = typer.Argument(
-        ..., help="The rules file (domain) to plan in.", show_default=False
+    files: list[Path] = typer.Argument(
+        ...,
+        help="The rules file(s) to plan in: several problem files of one domain give one "
+        "dataset (each record names its instance; EPISODES episodes each).",
+        show_default=False,
     ),
     output: Path = typer.Option(
         ..., "--output", "-o", help="The dataset to write (JSON Lines).", show_default=False
@@ -90,16 +93,36 @@ def collect_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the mc planner and write one record per visited state (see docs/data.md)."""
-    task = ground_or_exit(file)
+    tasks = [ground_or_exit(f) for f in files]
+    task = tasks[0]
+    sig = task.signature.hash if task.signature is not None else None
+    for f, t in zip(files[1:], tasks[1:], strict=True):
+        if t.domain_hash == task.domain_hash:
+            raise fail(
+                f"{f} is the same task as {files[0]} (hash {t.domain_hash[:12]})",
+                "give each instance once; more episodes with --episodes",
+            )
+        if t.signature is None or t.signature.hash != sig:
+            diff = (
+                "; ".join(task.signature.differences(t.signature))
+                if task.signature is not None and t.signature is not None
+                else ""
+            )
+            raise fail(
+                f"{f} is not an instance of the domain of {files[0]} ({task.name!r}): "
+                + (diff or "a rule's body, a type or a reward differs"),
+                "one dataset holds instances of one domain: same types, predicates, "
+                "activities, rules and rewards",
+            )
     try:
         writer = DatasetWriter(output, append=append)
     except LearnError as exc:
         raise fail(exc.message, exc.hint) from None
-    if writer.domain_hash is not None and writer.domain_hash != task.domain_hash:
+    if not writer.accepts(task):
         writer.discard()
         raise fail(
             f"{output} holds data of domain {writer.existing_domain!r} "
-            f"(hash {writer.domain_hash[:12]}), "
+            f"(hash {writer.domain_hash[:12]}), "  # type: ignore[index]
             f"not of {task.name!r} (hash {task.domain_hash[:12]})",
             "write to a new file instead of --append",
         )
@@ -118,7 +141,7 @@ def collect_command(
     )
     try:
         with writer, progress, _StopRequest() as stop:
-            bar = progress.add_task("collect", total=episodes, records=0, ends="")
+            bar = progress.add_task("collect", total=episodes * len(tasks), records=0, ends="")
 
             def on_step(s: CollectStats) -> None:
                 progress.update(bar, records=writer.existing + s.records)
@@ -134,21 +157,26 @@ def collect_command(
                 stop.check()
 
             try:
-                collect(
-                    task,
-                    writer,
-                    rollouts=rollouts,
-                    episodes=episodes,
-                    explore=explore,
-                    seed=seed,
-                    first_episode=writer.next_episode,
-                    options=MCOptions(rollouts=rollouts),
-                    engine=engine,
-                    on_step=on_step,
-                    on_episode=on_episode,
-                    stats=stats,
-                    twin=twin,
-                )
+                first = writer.next_episode
+                for f, t in zip(files, tasks, strict=True):
+                    # episode numbers run on across the files: each (seed, episode) once
+                    collect(
+                        t,
+                        writer,
+                        rollouts=rollouts,
+                        episodes=episodes,
+                        explore=explore,
+                        seed=seed,
+                        first_episode=first,
+                        options=MCOptions(rollouts=rollouts),
+                        engine=engine,
+                        on_step=on_step,
+                        on_episode=on_episode,
+                        stats=stats,
+                        twin=twin,
+                        instance=str(f) if len(files) > 1 else None,
+                    )
+                    first += episodes
             except KeyboardInterrupt:
                 interrupted = True
             except SystemError as exc:
@@ -164,6 +192,7 @@ def collect_command(
     what = "interrupted: kept" if interrupted else "wrote"
     out.print(
         f"{output}: {what} {writer.count} states from {stats.episodes} complete episode(s)"
+        + (f" of {len(files)} instances" if len(files) > 1 else "")
         + (f" ({total} in the file)" if writer.existing else "")
         + f"; {stats.successes} reached the goal, {stats.dead_ends} a dead end, "
         f"{stats.explored} random action(s)"

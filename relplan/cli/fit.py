@@ -13,6 +13,7 @@ from relplan.cli.app import app, err, fail, out
 from relplan.learn.dataset import read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import parse_kind
+from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace
 from relplan.learn.model import model_paths, save_model
 from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult
 from relplan.learn.train import fit_model
@@ -111,7 +112,8 @@ def fit_command(
         ...,
         "--features",
         "-f",
-        help="F, FF2, FA, FF2A or FxA (facts × action, beyond the thesis).",
+        help="F, FF2, FA, FF2A or FxA (facts × action, beyond the thesis); WL or PC "
+        "(lifted: colour counts of the state graph, for every instance of the domain).",
         show_default=False,
     ),
     output: Path = typer.Option(
@@ -143,6 +145,13 @@ def fit_command(
     plot: Path | None = typer.Option(
         None, "--plot", help="Write the χ-λ curves to this figure (.png/.pdf/.svg)."
     ),
+    iterations: int = typer.Option(
+        DEFAULT_ITERATIONS,
+        "--iterations",
+        min=0,
+        max=8,
+        help="WL: colour-refinement iterations (the others ignore it).",
+    ),
 ) -> None:
     """Fit a ridge model with the thesis's features; print χ per λ; write the model files."""
     try:
@@ -173,6 +182,7 @@ def fit_command(
             test=ts,
             seed=seed,
             drop_unreached=drop_unreached,
+            iterations=iterations,
         )
         save_model(result.model, output)
     except LearnError as exc:
@@ -180,12 +190,23 @@ def fit_command(
     fit = result.fit
     space = result.space
     rows = "state-action pairs" if kind.actions else "rows (states with rollouts)"
-    out.print(
-        f"{train}: {len(ds)} states, {result.train.X.shape[0]} {rows}; {kind.value}: "
-        f"{space.n_facts} facts, {len(space.actions)} actions, {space.n_features} features "
-        f"({fit.solver} solver)",
-        markup=False,
-    )
+    if isinstance(space, LiftedSpace):
+        columns = f"{space.n_features} colours"
+        if kind.value == "WL":
+            columns += f" after {space.iterations} iterations"
+        instances = len(ds.instances)
+        out.print(
+            f"{train}: {len(ds)} states of {instances} instance{'s' * (instances != 1)}, "
+            f"{result.train.X.shape[0]} {rows}; {kind.value}: {columns} ({fit.solver} solver)",
+            markup=False,
+        )
+    else:
+        out.print(
+            f"{train}: {len(ds)} states, {result.train.X.shape[0]} {rows}; {kind.value}: "
+            f"{space.n_facts} facts, {len(space.actions)} actions, {space.n_features} features "
+            f"({fit.solver} solver)",
+            markup=False,
+        )
     if ts is not None and result.test is not None:
         out.print(f"{test}: {len(ts)} states, {result.test.X.shape[0]} rows", markup=False)
     if drop_unreached:

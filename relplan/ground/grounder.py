@@ -20,6 +20,7 @@ import math
 from collections import defaultdict
 from dataclasses import dataclass
 
+from relplan.ground.signature import domain_signature
 from relplan.ground.task import (
     WAIT_NAME,
     Conjunction,
@@ -440,6 +441,10 @@ class Grounder:
             options=options_of(d),
             terminates=terminates,
             fact_index={f: i for i, f in enumerate(facts)},
+            signature=domain_signature(d),
+            static_facts=tuple(
+                fact_text(k[1], k[2]) for k in sorted(self.static_true, key=self._fact_sort_key)
+            ),
         )
 
     def _fact_sort_key(self, k: Key) -> tuple:

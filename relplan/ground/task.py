@@ -9,6 +9,10 @@ Facts are numbered ``0..n_facts-1``; ``facts[i]`` is the canonical text of fact 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from relplan.ground.signature import DomainSignature
 
 WAIT_NAME = "WAIT"
 
@@ -92,6 +96,10 @@ class GroundTask:
     # activity fact id -> its (Terminate ...) fact id
     terminates: dict[int, int] = field(default_factory=dict)
     fact_index: dict[str, int] = field(default_factory=dict)
+    # the domain's shared parts (types, predicates, rules, rewards): equal across instances
+    signature: DomainSignature | None = None
+    # facts that hold in every state (no rule changes them), compiled out of ``facts``
+    static_facts: tuple[str, ...] = ()
 
     @property
     def n_facts(self) -> int:

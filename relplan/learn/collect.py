@@ -87,7 +87,11 @@ class TwinEvaluator:
 
 
 def step_record(
-    task: GroundTask, episode: int, rec: StepRecord, twin: Decision | None = None
+    task: GroundTask,
+    episode: int,
+    rec: StepRecord,
+    twin: Decision | None = None,
+    instance: str | None = None,
 ) -> StateRecord:
     """The record of one decision step; ``twin`` is the second evaluation of its state."""
     d = rec.decision
@@ -118,10 +122,13 @@ def step_record(
         twins=twins,
         successes=successes,
         twin_successes=twin_successes,
+        instance=instance,
     )
 
 
-def final_record(task: GroundTask, result: EpisodeResult) -> StateRecord:
+def final_record(
+    task: GroundTask, result: EpisodeResult, instance: str | None = None
+) -> StateRecord:
     assert result.final_state is not None
     return make_record(
         task,
@@ -131,6 +138,7 @@ def final_record(task: GroundTask, result: EpisodeResult) -> StateRecord:
         success=result.success,
         dead_end=result.dead_end,
         truncated=result.truncated,
+        instance=instance,
     )
 
 
@@ -153,6 +161,7 @@ def collect(
     on_episode: Callable[[CollectStats, EpisodeResult], None] | None = None,
     stats: CollectStats | None = None,
     twin: bool = False,
+    instance: str | None = None,
 ) -> CollectStats:
     """Run ``episodes`` mc episodes and write a record per visited state.
 
@@ -177,7 +186,7 @@ def collect(
 
         def _step(t: GroundTask, rec: StepRecord, ep: int = ep) -> None:
             second = twins.evaluate(rec) if twins is not None else None
-            writer.write(step_record(t, ep, rec, second))
+            writer.write(step_record(t, ep, rec, second, instance))
             stats.records += 1
             stats.explored += rec.explored
             stats.twins += second is not None
@@ -187,7 +196,7 @@ def collect(
         result = run_episode(
             task, planner, seed, ep, explore, world, keep_records=False, on_step=_step
         )
-        writer.write(final_record(task, result))
+        writer.write(final_record(task, result, instance))
         stats.records += 1
         stats.episodes += 1
         stats.successes += result.success

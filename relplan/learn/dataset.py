@@ -109,6 +109,16 @@ class StateRecord(BaseModel):
     actions: list[ActionRecord] = Field(default_factory=list)
     taken: str | None = None  # the action the planner took here (None in a final state)
     explored: bool = False  # taken at random (--explore) rather than as the best
+    # The instance's goal ("(p a b)", a negated literal "(p a b)!") and the facts that hold in
+    # every state (compiled out of `facts`): what lifted features (WL) need besides the state.
+    # None in data collected before relplan recorded them.
+    goal: list[str] | None = None
+    static: list[str] | None = None
+    # The domain signature's hash (types, predicates, rules, rewards; relplan.ground.signature):
+    # records of several instances of one domain share it, and may share one dataset file.
+    signature: str | None = None
+    # The instance the record comes from (the rules file as `relplan collect` was given it).
+    instance: str | None = None
 
     @field_validator("v")
     @classmethod
@@ -127,9 +137,27 @@ class StateRecord(BaseModel):
                 raise ValueError(f"fact {f!r} is neither '(pred args)' nor 'decision(...)'")
         return facts
 
+    @field_validator("goal", "static")
+    @classmethod
+    def _literals(cls, facts: list[str] | None) -> list[str] | None:
+        for f in facts or ():
+            if not (f.startswith("(") and f.rstrip("!").endswith(")")):
+                raise ValueError(f"fact {f!r} is not '(pred args)' or '(pred args)!'")
+        return facts
+
     @property
     def done(self) -> bool:
         return self.success or self.dead_end or self.truncated
+
+    @model_serializer(mode="wrap")
+    def _omit_missing(self, handler: SerializerFunctionWrapHandler) -> dict[str, object]:
+        # fields a record may lack are left out rather than written as null (readable by a
+        # relplan that predates them)
+        data: dict[str, object] = handler(self)
+        for key in ("goal", "static", "signature", "instance"):
+            if data.get(key) is None:
+                data.pop(key, None)
+        return data
 
     def value(self) -> float | None:
         """The V target: the best return over the state's actions (None if no rollouts)."""
@@ -193,6 +221,7 @@ def make_record(
     twins: Sequence[float | None] | None = None,
     successes: Sequence[int] | None = None,
     twin_successes: Sequence[int | None] | None = None,
+    instance: str | None = None,
 ) -> StateRecord:
     """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts).
 
@@ -233,7 +262,16 @@ def make_record(
         actions=recs,
         taken=None if taken is None else task.decisions[taken].name,
         explored=explored,
+        goal=goal_facts(task),
+        static=list(task.static_facts) or None,
+        signature=None if task.signature is None else task.signature.hash,
+        instance=instance,
     )
+
+
+def goal_facts(task: GroundTask) -> list[str]:
+    """The goal as the dataset writes it: positive facts, then negated ones with a ``!``."""
+    return [task.facts[f] for f in task.goal.pos] + [task.facts[f] + "!" for f in task.goal.neg]
 
 
 # -- reading -------------------------------------------------------------------------------
@@ -297,6 +335,16 @@ class Dataset(BaseModel):
     def domain_hash(self) -> str:
         return self.records[0].domain_hash
 
+    @property
+    def instances(self) -> list[str]:
+        """The instances (domain hashes) the records come from, in first-seen order; one
+        for data of a single task, several for `relplan collect` over several problem files."""
+        return list(dict.fromkeys(r.domain_hash for r in self.records))
+
+    @property
+    def signature(self) -> str | None:
+        return self.records[0].signature if self.records else None
+
     def __len__(self) -> int:
         return len(self.records)
 
@@ -306,6 +354,13 @@ class Dataset(BaseModel):
         return sum(1 for r in self.records for a in r.actions if a.rollouts > 0)
 
 
+def same_domain(a: StateRecord, b: StateRecord) -> bool:
+    """Records of one task, or of two instances of one domain (equal signatures)."""
+    if a.domain_hash == b.domain_hash:
+        return True
+    return a.signature is not None and a.signature == b.signature
+
+
 def read_dataset(path: Path | str, *, allow_empty: bool = False) -> Dataset:
     """Read and validate a whole dataset; every record must come from the same domain."""
     records: list[StateRecord] = []
@@ -313,11 +368,11 @@ def read_dataset(path: Path | str, *, allow_empty: bool = False) -> Dataset:
     for n, rec in iter_dataset(path):
         if first is None:
             first = rec
-        elif rec.domain_hash != first.domain_hash:
+        elif not same_domain(rec, first):
             raise LearnError(
                 f"{path}:{n}: record from domain {rec.domain!r} (hash {rec.domain_hash[:12]}) in a "
                 f"file whose first record is from {first.domain!r} (hash {first.domain_hash[:12]})",
-                "keep one domain per dataset file",
+                "keep one domain per dataset file (instances of one domain may share a file)",
             )
         records.append(rec)
     if not records and not allow_empty:
@@ -343,6 +398,7 @@ class DatasetWriter:
         self.existing_domain: str | None = None
         self.next_episode = 0  # one more than the highest episode number in the file
         self._hash: str | None = None
+        self._first: StateRecord | None = None
         self._closed = False
         directory = self.path.parent if str(self.path.parent) else Path(".")
         if not directory.is_dir():
@@ -355,6 +411,7 @@ class DatasetWriter:
             self.existing = len(ds)
             if ds.records:
                 self._hash = ds.domain_hash
+                self._first = ds.records[0]
                 self.existing_domain = ds.domain
                 self.next_episode = max(r.episode for r in ds.records) + 1
             old = self.path.read_bytes()
@@ -370,12 +427,21 @@ class DatasetWriter:
         """The domain hash of the records in the file (None while it is empty)."""
         return self._hash
 
+    def accepts(self, task: GroundTask) -> bool:
+        """Records of ``task`` may join the file: it is empty, holds ``task``'s records, or
+        those of another instance of the same domain (equal signatures)."""
+        if self._first is None or self._first.domain_hash == task.domain_hash:
+            return True
+        sig = None if task.signature is None else task.signature.hash
+        return sig is not None and self._first.signature == sig
+
     def write(self, record: StateRecord) -> None:
         if self._closed:
             raise RuntimeError("writer is closed")
-        if self._hash is None:
+        if self._first is None:
             self._hash = record.domain_hash
-        elif record.domain_hash != self._hash:
+            self._first = record
+        elif not same_domain(record, self._first):
             raise LearnError(
                 f"{self.path}: cannot add records of domain {record.domain!r} to a dataset of "
                 f"another domain (hash {self._hash[:12]})",

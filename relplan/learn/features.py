@@ -45,6 +45,15 @@ class FeatureKind(StrEnum):
     FA = "FA"
     FF2A = "FF2A"
     FxA = "FxA"
+    # lifted (relplan.learn.lifted): colour counts of the state graph, no fact list
+    WL = "WL"
+    PC = "PC"
+
+    @property
+    def lifted(self) -> bool:
+        """Columns are colours of the state graph, not facts of one instance: a model
+        applies to every instance of its domain."""
+        return self in (FeatureKind.WL, FeatureKind.PC)
 
     @property
     def pairs(self) -> bool:
@@ -260,22 +269,34 @@ class FeatureSpace:
             groups = np.array([ri for ri, _ in pairs], dtype=np.int64)
             acts = np.array([self.action_id(a) for _, a in pairs], dtype=np.int64)
             return Design(X, np.asarray(ys, dtype=np.float64), groups, acts, dropped)
-        keep = [ri for ri, r in enumerate(records) if r.value() is not None]
-        if drop_unreached:
-            reached = [ri for ri in keep if records[ri].reached]
-            dropped = len(keep) - len(reached)
-            keep = reached
-        if not keep and dropped:
-            raise _all_unreached(what, "state")
-        if not keep:
-            raise LearnError(
-                f"the {what} has no state with a rollout",
-                "collect data with --rollouts > 0; only final states were recorded",
-            )
+        keep, dropped = value_rows(records, what=what, drop_unreached=drop_unreached)
         X = self.encode_states([records[i] for i in keep])
         y = np.array([records[i].value() for i in keep], dtype=np.float64)
         groups = np.asarray(keep, dtype=np.int64)
         return Design(X, y, groups, np.full(len(keep), -1, dtype=np.int64), dropped)
+
+
+def value_rows(
+    records: Sequence[StateRecord], *, what: str = "data", drop_unreached: bool = False
+) -> tuple[list[int], int]:
+    """The records that give a V row (a state with rollouts; with ``drop_unreached`` one
+    some rollout reached the goal from), and how many were left out as unreached."""
+    if drop_unreached:
+        _require_successes(records, what)
+    keep = [ri for ri, r in enumerate(records) if r.value() is not None]
+    dropped = 0
+    if drop_unreached:
+        reached = [ri for ri in keep if records[ri].reached]
+        dropped = len(keep) - len(reached)
+        keep = reached
+    if not keep and dropped:
+        raise _all_unreached(what, "state")
+    if not keep:
+        raise LearnError(
+            f"the {what} has no state with a rollout",
+            "collect data with --rollouts > 0; only final states were recorded",
+        )
+    return keep, dropped
 
 
 def _all_unreached(what: str, row: str) -> LearnError:

@@ -153,7 +153,8 @@ def kind_of(name: str) -> FeatureKind:
         raise HeuristicError(exc.message, exc.hint) from None
 
 
-def _say(request: HeuristicRequest, message: str) -> None:
+def say(request: HeuristicRequest, message: str) -> None:
+    """One line for the user about where the model came from (unless ``quiet``)."""
     if not request.quiet:
         from relplan.cli.app import err
 
@@ -163,6 +164,10 @@ def _say(request: HeuristicRequest, message: str) -> None:
 def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic:
     """``--model`` if given, else fit on ``--data``, else the cached default model."""
     kind = kind_of(name)
+    if kind.lifted:
+        from relplan.learn.lifted_heuristic import make_lifted_heuristic
+
+        return make_lifted_heuristic(name, request)  # type: ignore[return-value]
     task = request.task
     try:
         if request.model is not None:
@@ -178,7 +183,7 @@ def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic
             )
         elif request.data is not None:
             model = fit_from_data(request.data, kind, task, force=request.force, seed=request.seed)
-            _say(
+            say(
                 request,
                 f"{name}: fitted on {request.data} ({model.meta.training.rows} rows, "
                 f"λ = {model.meta.lam:g} by cross validation)",
@@ -187,7 +192,7 @@ def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic
             from relplan.learn.cache import default_model
 
             model, message = default_model(task, kind)
-            _say(request, f"{name}: {message}")
+            say(request, f"{name}: {message}")
     except LearnError as exc:
         raise HeuristicError(exc.message, exc.hint) from None
     return RidgeHeuristic(model, task, name)

@@ -19,11 +19,19 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    ValidationError,
+    model_serializer,
+)
 
 from relplan.atomic import atomic_file, atomic_write_text
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind, FeatureSpace
+from relplan.learn.lifted import LiftedSpace
 
 FORMAT = "relplan-ridge-model"
 FORMAT_VERSION = 1
@@ -48,6 +56,19 @@ class TrainingInfo(BaseModel):
     dropped: int = 0  # how many training rows that left out
 
 
+class SignatureInfo(BaseModel):
+    """The domain a lifted model was trained on: the signature's hash
+    (:mod:`relplan.ground.signature`) and the predicates, activities and rules the training
+    states use (what a refused task's domain is compared with, to say what differs)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    hash: str = Field(min_length=1)
+    predicates: list[str] = Field(default_factory=list)
+    rules: list[str] = Field(default_factory=list)
+    instances: list[str] = Field(default_factory=list)  # the training instances (problems)
+
+
 class ModelMeta(BaseModel):
     """The JSON half of a model file."""
 
@@ -68,6 +89,20 @@ class ModelMeta(BaseModel):
     domain_hash: str
     coef_sha256: str
     training: TrainingInfo = Field(default_factory=TrainingInfo)
+    # lifted kinds (WL, PC): the columns are these colours (16 hex digits each, sorted),
+    # after this many WL iterations; ``facts`` and ``actions`` are empty
+    iterations: int | None = Field(default=None, ge=0)
+    colours: list[str] | None = None
+    signature: SignatureInfo | None = None
+
+    @model_serializer(mode="wrap")
+    def _omit_unlifted(self, handler: SerializerFunctionWrapHandler) -> dict[str, object]:
+        # the fields of lifted models are left out of the others' files (unchanged bytes)
+        data: dict[str, object] = handler(self)
+        for key in ("iterations", "colours", "signature"):
+            if data.get(key) is None:
+                data.pop(key, None)
+        return data
 
 
 class RidgeModel:
@@ -76,7 +111,7 @@ class RidgeModel:
     def __init__(self, meta: ModelMeta, coef: np.ndarray):
         self.meta = meta
         self.coef = coef
-        self.space = FeatureSpace(meta.kind, tuple(meta.facts), tuple(meta.actions))
+        self.space: FeatureSpace | LiftedSpace = space_of(meta)
 
     @property
     def kind(self) -> FeatureKind:
@@ -89,7 +124,7 @@ class RidgeModel:
     @classmethod
     def create(
         cls,
-        space: FeatureSpace,
+        space: FeatureSpace | LiftedSpace,
         coef: np.ndarray,
         intercept: float,
         lam: float,
@@ -98,6 +133,7 @@ class RidgeModel:
         domain_hash: str,
         problem: str | None = None,
         training: TrainingInfo | None = None,
+        signature: SignatureInfo | None = None,
     ) -> RidgeModel:
         from relplan import __version__
 
@@ -106,27 +142,44 @@ class RidgeModel:
             raise ValueError(
                 f"coef has shape {coef.shape}, the feature space has {space.n_features} columns"
             )
+        kind = FeatureKind(space.kind)
+        lifted = isinstance(space, LiftedSpace)
         meta = ModelMeta(
             relplan_version=__version__,
-            kind=space.kind,
-            target=space.kind.target,
+            kind=kind,
+            target=kind.target,
             lam=float(lam),
             intercept=float(intercept),
             n_features=space.n_features,
-            facts=list(space.facts),
-            actions=list(space.actions),
+            facts=[] if lifted else list(space.facts),
+            actions=[] if lifted else list(space.actions),
             domain=domain,
             problem=problem,
             domain_hash=domain_hash,
             coef_sha256=_digest(coef),
             training=training or TrainingInfo(),
+            iterations=space.iterations if lifted else None,
+            colours=[f"{int(c):016x}" for c in space.vocabulary] if lifted else None,
+            signature=signature,
         )
         return cls(meta, coef)
+
+    @property
+    def lifted(self) -> bool:
+        return self.meta.kind.lifted
 
     def predict_records(self, records) -> np.ndarray:  # noqa: ANN001 - Sequence[StateRecord]
         """Predictions for a dataset's design rows (V per state or Q per state-action pair)."""
         d = self.space.design(records)
         return np.asarray(d.X @ self.coef).ravel() + self.intercept
+
+
+def space_of(meta: ModelMeta) -> FeatureSpace | LiftedSpace:
+    """The feature space a model's metadata defines (checked by :func:`load_model`)."""
+    if meta.kind.lifted:
+        colours = np.array([int(c, 16) for c in meta.colours or ()], dtype=np.uint64)
+        return LiftedSpace(meta.kind.value, int(meta.iterations or 0), colours)
+    return FeatureSpace(meta.kind, tuple(meta.facts), tuple(meta.actions))
 
 
 def _digest(coef: np.ndarray) -> str:
@@ -211,7 +264,20 @@ def load_model(path: Path | str) -> RidgeModel:
                 f"{js}: the {what} list names a {what} twice, so its columns are ambiguous",
                 "the file was edited; fit the model again",
             )
-    space = FeatureSpace(meta.kind, tuple(meta.facts), tuple(meta.actions))
+    if meta.kind.lifted:
+        _check_lifted(meta, js)
+    elif meta.colours is not None or meta.iterations is not None:
+        raise LearnError(
+            f"{js}: a {meta.kind.value} model has no colours or iterations (those are WL's)",
+            "the file was edited; fit the model again",
+        )
+    space = space_of(meta)
+    if meta.kind.lifted and (meta.n_features != space.n_features or len(coef) != space.n_features):
+        raise LearnError(
+            f"{js}: {meta.kind.value} over {space.n_features} colours has {space.n_features} "
+            f"columns, but n_features is {meta.n_features} and {npz.name} holds {len(coef)}",
+            "the two files do not belong together or were edited; fit the model again",
+        )
     if meta.n_features != space.n_features or len(coef) != space.n_features:
         raise LearnError(
             f"{js}: {meta.kind.value} over {len(meta.facts)} facts and {len(meta.actions)} "
@@ -227,6 +293,30 @@ def load_model(path: Path | str) -> RidgeModel:
     if not np.all(np.isfinite(coef)) or not np.isfinite(meta.intercept):
         raise LearnError(f"{npz}: the model has non-finite coefficients", "fit the model again")
     return RidgeModel(meta, coef)
+
+
+def _check_lifted(meta: ModelMeta, js: Path) -> None:
+    if meta.facts or meta.actions:
+        raise LearnError(
+            f"{js}: a lifted {meta.kind.value} model has no fact or action list",
+            "the file was edited; fit the model again",
+        )
+    if meta.colours is None or meta.iterations is None or meta.signature is None:
+        raise LearnError(
+            f"{js}: a lifted {meta.kind.value} model needs 'colours', 'iterations' and 'signature'",
+            "the file was edited; fit the model again",
+        )
+    for c in meta.colours:
+        if len(c) != 16 or any(ch not in "0123456789abcdef" for ch in c):
+            raise LearnError(
+                f"{js}: colour {c!r} is not 16 lower-case hex digits",
+                "the file was edited; fit the model again",
+            )
+    if meta.colours != sorted(set(meta.colours)):
+        raise LearnError(
+            f"{js}: the colours are not sorted and distinct, so the columns are ambiguous",
+            "the file was edited; fit the model again",
+        )
 
 
 def check_domain(

@@ -8,19 +8,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from relplan.learn.dataset import Dataset
+from relplan.learn.dataset import DECISION_PREFIX, Dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import Design, FeatureKind, FeatureSpace
-from relplan.learn.model import RidgeModel, TrainingInfo
+from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace
+from relplan.learn.model import RidgeModel, SignatureInfo, TrainingInfo
 from relplan.learn.noise import NoiseFloor, noise_floor
 from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult, fit_ridge
+from relplan.learn.state_graph import parse_atom, parse_decision
 
 
 @dataclass
 class TrainResult:
     model: RidgeModel
     fit: FitResult
-    space: FeatureSpace
+    space: FeatureSpace | LiftedSpace
     train: Design
     test: Design | None
     # the test set's (without one, the training set's) noise floor against the training σ²;
@@ -38,6 +40,7 @@ def fit_model(
     test: Dataset | None = None,
     seed: int = 0,
     drop_unreached: bool = False,
+    iterations: int = DEFAULT_ITERATIONS,
 ) -> TrainResult:
     """Fit ``kind`` on ``train`` (λ by ``folds``-fold CV unless ``lam`` is given).
 
@@ -50,14 +53,20 @@ def fit_model(
         raise LearnError(
             f"{train.path}: the dataset is empty", "collect data with `relplan collect`"
         )
-    if test is not None and test.records and test.domain_hash != train.domain_hash:
+    if kind.lifted:
+        _check_lifted_data(train, test)
+    elif test is not None and test.records and test.domain_hash != train.domain_hash:
         raise LearnError(
             f"{test.path}: the test data come from domain {test.domain!r} "
             f"(hash {test.domain_hash[:12]}), "
             f"the training data from {train.domain!r} (hash {train.domain_hash[:12]})",
             "collect the test set on the same domain as the training set",
         )
-    space = FeatureSpace.from_records(kind, train.records)
+    space: FeatureSpace | LiftedSpace
+    if kind.lifted:
+        space = LiftedSpace.from_records(kind.value, train.records, iterations)
+    else:
+        space = FeatureSpace.from_records(kind, train.records)
     if kind.actions and not space.actions:
         raise LearnError(
             f"{train.path}: no state lists any action, so {kind.value} has nothing to learn from",
@@ -82,7 +91,9 @@ def fit_model(
         y_test=None if d_test is None else d_test.y,
         rng=np.random.default_rng(seed),
         # a state's action rows share its state columns: lets ridge use the factored solver
-        state_columns=space.action_offset if kind.actions else None,
+        state_columns=(
+            space.action_offset if isinstance(space, FeatureSpace) and kind.actions else None
+        ),
     )
     row = fit.row(fit.lam)
     info = TrainingInfo(
@@ -111,6 +122,7 @@ def fit_model(
         domain_hash=first.domain_hash,
         problem=first.problem,
         training=info,
+        signature=signature_info(train) if kind.lifted else None,
     )
     floor_data = test if test is not None else train
     floor = None
@@ -128,6 +140,41 @@ def fit_model(
         except LearnError:  # no comparable twins, or (dropping) no counts to drop by
             floor = None
     return TrainResult(model, fit, space, d_train, d_test, floor)
+
+
+def _check_lifted_data(train: Dataset, test: Dataset | None) -> None:
+    if train.signature is None:
+        raise LearnError(
+            f"{train.path}: the records carry no domain signature, which lifted features "
+            "need (data of an older relplan)",
+            "collect the data again with this relplan",
+        )
+    if test is not None and test.records and test.signature != train.signature:
+        raise LearnError(
+            f"{test.path}: the test data come from another domain than the training data "
+            f"(signature {str(test.signature)[:12]} against {train.signature[:12]})",
+            "test on instances of the training data's domain",
+        )
+
+
+def signature_info(ds: Dataset) -> SignatureInfo:
+    """What a lifted model records of its training domain (see :class:`SignatureInfo`)."""
+    preds: dict[str, None] = {}
+    rules: dict[str, None] = {}
+    instances: dict[str, None] = {}
+    for r in ds.records:
+        instances.setdefault(r.instance or r.problem or r.domain_hash, None)
+        for f in (*r.facts, *(r.goal or ()), *(r.static or ())):
+            if f.startswith(DECISION_PREFIX):
+                rules.setdefault(parse_decision(f[len(DECISION_PREFIX) : f.rfind(")")])[0], None)
+            else:
+                preds.setdefault(parse_atom(f)[0].removeprefix("Terminate "), None)
+        for a in r.actions:
+            rules.setdefault(parse_decision(a.action)[0], None)
+    assert ds.signature is not None
+    return SignatureInfo(
+        hash=ds.signature, predicates=list(preds), rules=list(rules), instances=list(instances)
+    )
 
 
 def _finite(v: float | None) -> float | None:

@@ -85,6 +85,8 @@ BUILTIN_HEURISTICS: dict[str, str] = {
     "ridge-FA": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FF2A": "relplan.learn.heuristic:make_ridge_heuristic",
     "ridge-FxA": "relplan.learn.heuristic:make_ridge_heuristic",
+    "ridge-WL": "relplan.learn.lifted_heuristic:make_lifted_heuristic",
+    "ridge-PC": "relplan.learn.lifted_heuristic:make_lifted_heuristic",
 }
 
 

@@ -31,7 +31,7 @@ def episode(toolbox):
     return states, records, result
 
 
-@pytest.mark.parametrize("kind", list(FeatureKind))
+@pytest.mark.parametrize("kind", [k for k in FeatureKind if not k.lifted])
 def test_batched_values_equal_the_model_on_records(toolbox, toolbox_dataset, episode, kind) -> None:
     states, records, result = episode
     model = fit_model(toolbox_dataset, kind, lam=0.1).model

@@ -1,0 +1,79 @@
+"""`relplan collect` over several instances, `relplan fit --features WL`, `ridge-WL` on a
+bigger instance, and the refusals: another domain's file in one collect, another domain's
+task for a lifted model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from relplan.cli import app
+from relplan.gen import toolbox_family as tf
+from relplan.learn.dataset import read_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+runner = CliRunner()
+
+
+def invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def write_family(tmp_path: Path, *sizes: tuple[int, int]) -> list[str]:
+    paths = []
+    for a, m in sizes:
+        p = tmp_path / f"tb_{a}x{m}.rules"
+        p.write_text(tf.whole_text(a, m))
+        paths.append(str(p))
+    return paths
+
+
+def test_collect_fit_and_run_a_lifted_model_on_a_bigger_instance(tmp_path: Path) -> None:
+    small = write_family(tmp_path, (3, 3), (3, 4))
+    data = tmp_path / "d.jsonl"
+    r = invoke("collect", *small, "-o", str(data), "-n", "20", "-e", "2", "-q")
+    assert r.exit_code == 0, r.output
+    assert "4 complete episode(s) of 2 instances" in r.output
+    ds = read_dataset(data)
+    assert ds.instances == list(dict.fromkeys(r.domain_hash for r in ds.records))
+    assert len(ds.instances) == 2
+    assert {r.instance for r in ds.records} == set(small)
+    assert sorted({r.episode for r in ds.records}) == [0, 1, 2, 3]  # numbered on
+    r = invoke("fit", str(data), "--features", "WL", "-o", str(tmp_path / "m"))
+    assert r.exit_code == 0, r.output
+    assert "of 2 instances" in r.output and "colours after 2 iterations" in r.output
+    (big,) = write_family(tmp_path, (5, 5))
+    r = invoke(
+        "run", big, "--heuristic", "ridge-WL", "--model", str(tmp_path / "m"),
+        "-n", "5", "--episodes", "1", "--seed", "1",
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+
+
+def test_collect_refuses_an_instance_of_another_domain(tmp_path: Path) -> None:
+    (small,) = write_family(tmp_path, (3, 3))
+    blocks = str(ROOT / "domains" / "blocks.rules")
+    out = tmp_path / "d.jsonl"
+    r = invoke("collect", small, blocks, "-o", str(out), "-n", "5", "-e", "1", "-q")
+    assert r.exit_code == 1
+    assert f"error: {blocks} is not an instance of the domain of {small}" in r.output
+    assert "predicates" in r.output
+    assert not out.exists()
+    r = invoke("collect", small, small, "-o", str(out), "-n", "5", "-e", "1", "-q")
+    assert r.exit_code == 1
+    assert f"error: {small} is the same task as {small}" in r.output
+
+
+def test_a_lifted_model_refuses_another_domain(tmp_path: Path) -> None:
+    (small,) = write_family(tmp_path, (3, 3))
+    data = tmp_path / "d.jsonl"
+    assert invoke("collect", small, "-o", str(data), "-n", "20", "-e", "1", "-q").exit_code == 0
+    assert invoke("fit", str(data), "--features", "PC", "-o", str(tmp_path / "m")).exit_code == 0
+    blocks = str(ROOT / "domains" / "blocks.rules")
+    r = invoke("run", blocks, "--heuristic", "ridge-PC", "--model", str(tmp_path / "m"))
+    assert r.exit_code == 1
+    text = " ".join(r.output.split())  # the console wraps long lines
+    assert "was trained on instances of domain 'toolbox_family'" in text
+    assert "this task has no predicates free, " in text and "hasscrew" in text
+    assert "--force" in text

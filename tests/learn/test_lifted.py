@@ -1,0 +1,245 @@
+"""Lifted features (WL, PC): graphs from engine states and from records agree, colours do
+not depend on object names, object order or PYTHONHASHSEED, models transfer and refuse
+other domains."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import relplan
+from relplan.gen import toolbox_family as tf
+from relplan.ground.task import GroundTask
+from relplan.learn.dataset import Dataset, make_record
+from relplan.learn.errors import LearnError
+from relplan.learn.features import FeatureKind
+from relplan.learn.lifted import LiftedSpace, wl_colours
+from relplan.learn.lifted_heuristic import LiftedRidgeHeuristic, check_signature
+from relplan.learn.model import RidgeModel, load_model, save_model
+from relplan.learn.state_graph import TaskGraphs, graphs_from_records
+from relplan.learn.train import fit_model
+from relplan.plan.protocol import make_simulator_for, uniform_choice
+from relplan.sim.batch import BatchState
+
+ROOT = Path(__file__).resolve().parents[2]
+FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
+
+
+def ground_text(text: str) -> GroundTask:
+    return relplan.ground(relplan.load_text(text).domain)
+
+
+def toolbox(agents: int, objects: int) -> GroundTask:
+    return ground_text(tf.whole_text(agents, objects))
+
+
+def random_states(task: GroundTask, n: int = 40, steps: int = 12, seed: int = 0) -> BatchState:
+    """States of random walks (every step's batch, concatenated), with running activities."""
+    sim = make_simulator_for(task, "fast")
+    rng = np.random.default_rng(seed)
+    bs = sim.reset(n, rng)
+    seen = []
+    for _ in range(steps):
+        sim.step(bs, uniform_choice(sim.applicable(bs), rng), rng)
+        seen.append(bs.copy())
+    return BatchState(*(np.concatenate([getattr(s, f) for s in seen]) for f in FIELDS))
+
+
+def records_of(task: GroundTask, bs: BatchState, values: np.ndarray | None = None):
+    """Records of the rows of ``bs``, with one action whose best return is ``values[b]``."""
+    out = []
+    for b in range(len(bs)):
+        acts = [] if values is None else [(0, float(values[b]), float(values[b]), 1)]
+        out.append(
+            make_record(
+                task,
+                bs.state(b),
+                episode=b,
+                step=0,
+                success=False,
+                dead_end=False,
+                truncated=False,
+                actions=acts,
+                successes=None if values is None else [1],
+            )
+        )
+    return out
+
+
+@pytest.mark.parametrize("kind", ["WL", "PC"])
+def test_engine_and_record_graphs_give_the_same_counts(kind: str) -> None:
+    task = toolbox(3, 4)
+    bs = random_states(task)
+    assert (bs.timers > 0).any() and (bs.last >= 0).any()  # running activities, decisions
+    g_engine = TaskGraphs(task).batch(bs)
+    g_records = graphs_from_records(records_of(task, bs))
+    space = LiftedSpace.from_graphs(kind, g_records, 2)
+    X1 = space.encode(g_engine).toarray()
+    X2 = space.encode(g_records).toarray()
+    assert space.n_features > 20
+    np.testing.assert_array_equal(X1, X2)
+    coef = np.random.default_rng(0).normal(size=space.n_features)
+    np.testing.assert_allclose(space.predict(g_engine, coef, 1.5), X1 @ coef + 1.5, atol=1e-9)
+
+
+def _renamed_text(agents: int, objects: int) -> tuple[str, dict[str, str]]:
+    """The toolbox text with every object renamed and the objects declared in reverse."""
+    text = tf.whole_text(agents, objects)
+    arms = [f"A{i}" for i in range(1, agents + 1)]
+    longs = ["Handle", *(f"Long{i}" for i in range(1, objects))]
+    names = {a: f"robot_{chr(ord('z') - i)}" for i, a in enumerate(arms)}
+    names |= {o: f"part{7 * i + 3}" for i, o in enumerate(longs)}
+    decl_a = f"  {', '.join(arms)} : agent"
+    decl_o = f"  {', '.join(longs)} : object"
+    text = text.replace(decl_a, "  " + ", ".join(reversed(arms)) + " : agent")
+    text = text.replace(decl_o, "  " + ", ".join(reversed(longs)) + " : object")
+    pattern = re.compile(r"\b(" + "|".join(sorted(names, key=len, reverse=True)) + r")\b")
+    head, sep, problem = text.partition("problem toolbox_")
+    return head + sep + pattern.sub(lambda m: names[m.group(1)], problem), names
+
+
+def _map_states(src: GroundTask, dst: GroundTask, bs: BatchState, names: dict[str, str]):
+    pattern = re.compile(r"\b(" + "|".join(sorted(names, key=len, reverse=True)) + r")\b")
+
+    def rename(text: str) -> str:
+        return pattern.sub(lambda m: names[m.group(1)], text)
+
+    fmap = np.array([dst.fact_index[rename(f)] for f in src.facts])
+    dmap = np.array([dst.decision_index(rename(d.name)) for d in src.decisions])
+    out = BatchState.empty(len(bs), dst.n_facts)
+    out.facts[:, fmap] = bs.facts
+    out.timers[:, fmap] = bs.timers
+    out.time[:], out.steps[:] = bs.time, bs.steps
+    out.last[:] = np.where(bs.last >= 0, dmap[np.maximum(bs.last, 0)], -1)
+    return out
+
+
+@pytest.mark.parametrize("kind", [FeatureKind.WL, FeatureKind.PC])
+def test_renaming_every_object_gives_the_same_heuristic_values(kind: FeatureKind) -> None:
+    task = toolbox(3, 4)
+    bs = random_states(task, seed=3)
+    values = np.random.default_rng(1).normal(50, 10, len(bs))
+    ds = Dataset(path="mem", records=records_of(task, bs, values))
+    model = fit_model(ds, kind, lam=1.0).model
+    assert model.meta.facts == [] and model.meta.actions == []
+    blob = json.dumps(model.meta.model_dump(by_alias=True))
+    for name in [*task.objects]:
+        assert name not in blob.replace("toolbox_3x4", "")  # no object name anywhere
+
+    text, names = _renamed_text(3, 4)
+    other = ground_text(text)
+    assert other.domain_hash != task.domain_hash  # another instance...
+    assert other.signature.hash == task.signature.hash  # ...of the same domain
+    assert other.objects != task.objects
+    bs2 = _map_states(task, other, bs, names)
+    h1 = LiftedRidgeHeuristic(model, task)
+    h2 = LiftedRidgeHeuristic(model, other)
+    applicable = np.ones((len(bs), task.n_decisions), dtype=bool)
+    v1 = h1.state_values(bs, applicable)
+    v2 = h2.state_values(bs2, applicable)
+    assert np.std(v1) > 1.0  # the values vary: the check is not vacuous
+    np.testing.assert_allclose(v1, v2, atol=1e-9)
+
+
+def test_colours_do_not_depend_on_python_hash_seed(tmp_path: Path) -> None:
+    code = (
+        "import relplan, numpy as np\n"
+        "from relplan.gen import toolbox_family as tf\n"
+        "from relplan.learn.state_graph import TaskGraphs\n"
+        "from relplan.learn.lifted import wl_colours\n"
+        "t = relplan.ground(relplan.load_text(tf.whole_text(3, 3)).domain)\n"
+        "from relplan.sim.batch import BatchState\n"
+        "bs = BatchState.empty(1, t.n_facts)\n"
+        "for f in ('(free A1)', '(grasped A2 Handle)', '(held Handle)', '(hasscrew A3)'):\n"
+        "    bs.facts[0, t.fact_index[f]] = True\n"
+        "print(sorted(int(x) for x in wl_colours(TaskGraphs(t).batch(bs), 3)[-1]))\n"
+    )
+    outs = set()
+    for seed in ("1", "12345"):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        r = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+        outs.add(r.stdout.strip())
+    assert len(outs) == 1
+
+
+def test_wl_refinement_separates_what_counts_cannot() -> None:
+    """Iteration 0 counts atoms by predicate; one iteration tells apart an arm that holds
+    the part and the screw from two arms holding one each (same predicate counts)."""
+    task = toolbox(3, 3)
+    idx = task.fact_index
+    base = ["(grasped A1 Handle)", "(hasscrew A2)", "(free A2)"]
+    same_arm = ["(grasped A1 Handle)", "(hasscrew A1)", "(free A2)"]
+    bs = BatchState.empty(2, task.n_facts)
+    for row, facts in enumerate((base, same_arm)):
+        for f in facts:
+            bs.facts[row, idx[f]] = True
+    g = TaskGraphs(task).batch(bs)
+    c0, c1 = wl_colours(g, 1)
+    keep = g.counted()
+
+    def counts(c: np.ndarray, row: int) -> list[int]:
+        return sorted(c[keep & (g.graph == row)].tolist())
+
+    assert counts(c0, 0) == counts(c0, 1)  # the same atoms by predicate...
+    assert counts(c1, 0) != counts(c1, 1)  # ...told apart by who holds what
+
+
+def test_lifted_model_file_round_trip_and_refusals(tmp_path: Path) -> None:
+    task = toolbox(3, 3)
+    bs = random_states(task, n=10, steps=6)
+    values = np.linspace(0, 30, len(bs))
+    ds = Dataset(path="mem", records=records_of(task, bs, values))
+    model = fit_model(ds, FeatureKind.WL, lam=0.1, iterations=3).model
+    save_model(model, tmp_path / "m")
+    again = load_model(tmp_path / "m")
+    assert again.meta.iterations == 3 and again.kind is FeatureKind.WL
+    np.testing.assert_array_equal(again.space.vocabulary, model.space.vocabulary)
+    applicable = np.ones((len(bs), task.n_decisions), dtype=bool)
+    np.testing.assert_allclose(
+        LiftedRidgeHeuristic(again, task).state_values(bs, applicable),
+        LiftedRidgeHeuristic(model, task).state_values(bs, applicable),
+    )
+    # a six-arm instance of the same domain is accepted
+    check_signature(again, toolbox(6, 6))
+    # another domain is refused, naming what it lacks
+    other = relplan.ground(relplan.load_file(ROOT / "domains" / "blocks.rules").domain)
+    with pytest.raises(LearnError) as e:
+        check_signature(again, other, where="m.json")
+    assert "m.json was trained on instances of domain 'toolbox_family'" in e.value.message
+    assert "this task has no predicates busy, free" in e.value.message
+    check_signature(again, other, force=True)
+    # an edited colour list is refused
+    js = tmp_path / "m.json"
+    meta = json.loads(js.read_text())
+    meta["colours"] = list(reversed(meta["colours"]))
+    js.write_text(json.dumps(meta))
+    with pytest.raises(LearnError, match="not sorted and distinct"):
+        load_model(tmp_path / "m")
+
+
+def test_fit_refuses_records_without_goal() -> None:
+    task = toolbox(3, 3)
+    bs = random_states(task, n=4, steps=3)
+    recs = [r.model_copy(update={"goal": None}) for r in records_of(task, bs, np.ones(len(bs)))]
+    with pytest.raises(LearnError, match="need each record's goal"):
+        fit_model(Dataset(path="old.jsonl", records=recs), FeatureKind.WL, lam=1.0)
+
+
+def test_ridge_model_of_facts_is_unchanged_by_lifted_fields(tmp_path: Path) -> None:
+    task = toolbox(3, 3)
+    bs = random_states(task, n=6, steps=4)
+    ds = Dataset(path="mem", records=records_of(task, bs, np.arange(len(bs), dtype=float)))
+    model = fit_model(ds, FeatureKind.F, lam=1.0).model
+    _, js = save_model(model, tmp_path / "f")
+    meta = json.loads(js.read_text())
+    assert not {"colours", "iterations", "signature"} & set(meta)
+    assert isinstance(load_model(tmp_path / "f"), RidgeModel)
