@@ -1,10 +1,12 @@
 """Heuristic speed: states per second of goal count, h_max, h_add and h_FF (the delete
-relaxation of the all-outcomes determinisation, relplan.plan.relaxation) on toolbox and on
-bigger toolbox-family instances, against goal count and (on toolbox) the exact solver's
-table lookup, measured in the same run.
+relaxation of the all-outcomes determinisation, relplan.plan.relaxation) on toolbox, on the
+suite's durative delivery domain (442 facts) and on the toolbox family's 12x12 instance
+(4,104 facts), against goal count and (on toolbox) the exact solver's table lookup,
+measured in the same run.
 
-    python benchmarks/bench_heuristics.py            # toolbox, toolbox-family 6x6 and 12x12
+    python benchmarks/bench_heuristics.py            # toolbox, delivery, toolbox-family 12x12
     python benchmarks/bench_heuristics.py --quick    # fewer states, no 12x12
+    NUMBA_DISABLE_JIT=1 python benchmarks/bench_heuristics.py --quick   # the plain-Python fallback
     python benchmarks/bench_heuristics.py --json out.json
 
 States are those of random episodes (the random policy on the fast engine), evaluated as
@@ -163,10 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"CPU: {cpu_name()}; numba: {'yes' if HAVE_NUMBA else 'no (plain Python)'}")
     toolbox = ground(load_file(DOMAINS / "toolbox.rules").domain)
     rows = bench_task("toolbox", toolbox, n, exact=True)
-    sizes = [6] if args.quick else [6, 12]
-    for k in sizes:
-        task = ground(load_text(whole_text(k, k), f"toolbox-{k}x{k}.rules").domain)
-        rows += bench_task(f"toolbox-family {k}x{k}", task, n // (2 if k > 6 else 1), exact=False)
+    delivery = DOMAINS / "delivery.rules"
+    if delivery.exists():
+        rows += bench_task("delivery", ground(load_file(delivery).domain), n, exact=False)
+    if not args.quick:
+        task = ground(load_text(whole_text(12, 12), "toolbox-12x12.rules").domain)
+        rows += bench_task("toolbox-family 12x12", task, n // 4, exact=False)
     if args.json:
         args.json.write_text(
             json.dumps({"cpu": cpu_name(), "numba": HAVE_NUMBA, "rows": rows}, indent=1)
