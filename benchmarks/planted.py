@@ -1,0 +1,147 @@
+"""Plant each of issue 11's named bugs, one at a time, in a temporary copy of this checkout
+and report which tests fail (docs/testing.md records the result):
+
+    python benchmarks/planted.py            # every bug
+    python benchmarks/planted.py grounder   # some
+
+Each bug replaces one exact piece of source text (it must occur exactly once) and runs
+the test directories that should catch it. A bug no test catches is reported as such and
+the script exits 1. The checkout itself is never touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mutation import copy_checkout  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Bug:
+    name: str
+    what: str
+    file: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+BUGS = {
+    b.name: b
+    for b in (
+        Bug(
+            "grounder",
+            "a negated static precondition's test flipped",
+            "relplan/ground/grounder.py",
+            "if self.is_static(lit) and self._key(lit, sub) in self.static_true:",
+            "if self.is_static(lit) and self._key(lit, sub) not in self.static_true:",
+            ("tests/ground",),
+        ),
+        Bug(
+            "outcome-accumulation",
+            "an outcome's cumulative probability not accumulated",
+            "relplan/sim/outcomes.py",
+            "        acc += p\n",
+            "        acc = p\n",
+            ("tests/sim/test_outcomes.py", "tests/plan/test_exact.py"),
+        ),
+        Bug(
+            "merge-accumulation",
+            "merged outcome probabilities overwritten instead of summed",
+            "relplan/sim/outcomes.py",
+            "merged[(m2, t2)] = merged.get((m2, t2), 0.0) + p * q",
+            "merged[(m2, t2)] = p * q",
+            ("tests/sim/test_outcomes.py", "tests/plan/test_exact.py"),
+        ),
+        Bug(
+            "mc-backup",
+            "mc's max and mean backups swapped",
+            "relplan/plan/mc.py",
+            'q = best if backup == "max" else mean',
+            'q = mean if backup == "max" else best',
+            ("tests/plan/test_mc.py",),
+        ),
+        Bug(
+            "ridge-centring",
+            "ridge's primal Gram matrix not centred",
+            "relplan/learn/ridge.py",
+            "G = _dense(Xu.T @ Xu) - n * np.outer(xm, xm)",
+            "G = _dense(Xu.T @ Xu)",
+            ("tests/learn/test_ridge.py",),
+        ),
+        Bug(
+            "diagnostic-column",
+            "every AST span's column one too far right",
+            "relplan/lang/parse.py",
+            'column=getattr(m, "column", 0) or 0,',
+            'column=(getattr(m, "column", 0) or 0) + 1,',
+            ("tests/lang", "tests/cli/test_validate.py"),
+        ),
+        Bug(
+            "cli-raise",
+            "a CLI error path raises instead of exiting 1",
+            "relplan/cli/common.py",
+            "        print_diagnostics(result)\n        raise typer.Exit(1)\n",
+            '        print_diagnostics(result)\n        raise RuntimeError("planted")\n',
+            ("tests/cli/test_errors.py",),
+        ),
+    )
+}
+
+
+def plant(bug: Bug) -> tuple[list[str], str]:
+    """The failing tests' ids with ``bug`` planted, and pytest's last line."""
+    work = Path(tempfile.mkdtemp(prefix=f"relplan-planted-{bug.name}-"))
+    try:
+        copy_checkout(work)
+        path = work / bug.file
+        text = path.read_text("utf-8")
+        if text.count(bug.old) != 1:
+            raise SystemExit(f"{bug.name}: the text to replace occurs {text.count(bug.old)}x")
+        path.write_text(text.replace(bug.old, bug.new), "utf-8")
+        run = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf", *bug.tests],
+            cwd=work,
+            env={**os.environ, "PYTHONPATH": str(work)},  # subprocesses import the copy too
+            capture_output=True,
+            text=True,
+        )
+        failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", run.stdout, re.MULTILINE)
+        last = run.stdout.strip().splitlines()[-1] if run.stdout.strip() else run.stderr[-300:]
+        return failed, last
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("bugs", nargs="*", help=f"some of: {', '.join(BUGS)} (default: all)")
+    args = ap.parse_args()
+    unknown = [n for n in args.bugs if n not in BUGS]
+    if unknown:
+        raise SystemExit(f"unknown bug(s) {', '.join(unknown)}; known: {', '.join(BUGS)}")
+    missed = []
+    for name in args.bugs or list(BUGS):
+        bug = BUGS[name]
+        failed, last = plant(bug)
+        print(f"{name} ({bug.what}, {bug.file}): {len(failed)} failing; {last}")
+        for test in failed:
+            print(f"  {test}")
+        sys.stdout.flush()
+        if not failed:
+            missed.append(name)
+    if missed:
+        raise SystemExit(f"no test caught: {', '.join(missed)}")
+
+
+if __name__ == "__main__":
+    main()
