@@ -126,7 +126,7 @@ def main() -> None:
             flush=True,
         )
     else:
-        print("numba is not installed: no kernel rows (pip install 'relplan[fast]')")
+        print("numba cannot be imported: no kernel rows (`relplan info` says why)")
     for name in ("toolbox-horizon", "toolbox"):
         task = ground(load_file(DOMAINS / f"{name}.rules").domain)
         fast: dict[int, float] = {}

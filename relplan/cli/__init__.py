@@ -1,33 +1,15 @@
 """The command-line interface: a thin typer layer over the library.
 
-Each command module registers itself on :data:`relplan.cli.app.app` when imported.
+Each command module registers itself on :data:`relplan.cli.app.app` when imported; the
+root group imports it when its command is used (see :data:`relplan.cli.app.COMMANDS`).
 """
 
 from __future__ import annotations
 
-import importlib
 import sys
 
-from relplan.cli.app import app
+from relplan.cli.app import COMMANDS, app
 from relplan.cli.common import is_interrupt
-
-COMMANDS = [
-    "validate",
-    "ground",
-    "simulate",
-    "fmt",
-    "run",
-    "collect",
-    "fit",
-    "evaluate",
-    "experiment",
-    "import_rai",
-    "solve",
-    "export_pddl",
-]
-
-for _name in COMMANDS:
-    importlib.import_module(f"relplan.cli.{_name}")
 
 
 def main() -> None:
@@ -40,4 +22,4 @@ def main() -> None:
         sys.exit(130)
 
 
-__all__ = ["app", "is_interrupt", "main"]
+__all__ = ["COMMANDS", "app", "is_interrupt", "main"]

@@ -7,14 +7,19 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 
 from relplan.cli.app import err
-from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundingError, GroundTask, ground
-from relplan.lang import ast as A
-from relplan.lang.diagnostics import render
-from relplan.lang.load import LoadResult, load_file
+from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask, ground
+
+if TYPE_CHECKING:
+    from relplan.lang import ast as A
+    from relplan.lang.load import LoadResult
+
+# The language package (pydantic, lark) and the grounder are imported in the functions that
+# use them: `relplan --help` and the commands that need neither must not pay for them.
 
 
 class Format(StrEnum):
@@ -25,6 +30,8 @@ class Format(StrEnum):
 
 
 def print_diagnostics(result: LoadResult, warnings: bool = True) -> None:
+    from relplan.lang.diagnostics import render
+
     for d in result.diagnostics:
         if d.is_error or warnings:
             err.print(render(d, result.sources.get(d.span.file)), markup=False, highlight=False)
@@ -32,6 +39,8 @@ def print_diagnostics(result: LoadResult, warnings: bool = True) -> None:
 
 def load_or_exit(path: Path, warnings: bool = False) -> A.Domain:
     """Load and check a domain; on errors print them and exit 1."""
+    from relplan.lang.load import load_file
+
     result = load_file(path)
     if not result.ok:
         print_diagnostics(result)
@@ -43,6 +52,9 @@ def load_or_exit(path: Path, warnings: bool = False) -> A.Domain:
 
 
 def ground_or_exit(path: Path, max_groundings: int = DEFAULT_MAX_GROUNDINGS) -> GroundTask:
+    from relplan.ground.grounder import GroundingError
+    from relplan.lang.diagnostics import render
+
     domain = load_or_exit(path)
     try:
         return ground(domain, max_groundings)

@@ -106,7 +106,7 @@ def run(
         Engine.auto,
         "--engine",
         help="Simulator: auto (mc's rollouts compiled when numba is installed), fast (numpy), "
-        "numba (compiled, needs relplan[fast]) or reference.",
+        "numba (compiled; an error where numba cannot be imported) or reference.",
     ),
     format: Format = typer.Option(Format.text, "--format", help="text or json."),
     trace: bool = typer.Option(False, "--trace", help="Show every decision with its Q estimates."),

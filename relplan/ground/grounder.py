@@ -21,6 +21,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 from relplan.ground.task import (
+    DEFAULT_MAX_GROUNDINGS,
     WAIT_NAME,
     Conjunction,
     Effect,
@@ -33,8 +34,6 @@ from relplan.ground.task import (
 from relplan.lang import ast as A
 from relplan.lang.check import TypeTable, option_value
 from relplan.lang.diagnostics import Diagnostic, error
-
-DEFAULT_MAX_GROUNDINGS = 10**7
 
 # A fact key: (terminate?, predicate, args)
 Key = tuple[bool, str, tuple[str, ...]]

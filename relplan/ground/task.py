@@ -12,6 +12,9 @@ from dataclasses import dataclass, field
 
 WAIT_NAME = "WAIT"
 
+# The grounder refuses a task with more rule instances than this (``--max-groundings``).
+DEFAULT_MAX_GROUNDINGS = 10**7
+
 
 @dataclass(frozen=True)
 class Effect:

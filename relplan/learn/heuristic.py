@@ -24,6 +24,7 @@ given, else fits on ``request.data``, else builds (or reuses) the cached default
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Literal
 
@@ -36,6 +37,8 @@ from relplan.learn.features import FeatureKind, pair_index, parse_kind
 from relplan.learn.model import RidgeModel, check_domain, load_model
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, masked_max
 from relplan.sim.batch import BatchState
+
+log = logging.getLogger(__name__)
 
 
 class RidgeHeuristic:
@@ -154,10 +157,9 @@ def kind_of(name: str) -> FeatureKind:
 
 
 def _say(request: HeuristicRequest, message: str) -> None:
+    """A notice for the user (the CLI prints the ``relplan`` logger's INFO lines)."""
     if not request.quiet:
-        from relplan.cli.app import err
-
-        err.print(message, markup=False, highlight=False)
+        log.info(message)
 
 
 def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic:

@@ -88,8 +88,8 @@ def make_simulator_for(task: GroundTask, engine: str = "auto") -> Simulator:
 
         if not HAVE_NUMBA:
             raise ValueError(
-                "engine numba needs the numba package: pip install 'relplan[fast]' "
-                "(or use --engine fast)"
+                "engine numba needs numba, which cannot be imported here "
+                "(`relplan info` says why; pip install numba), or use --engine fast"
             )
         engine = "fast"
     try:

@@ -791,3 +791,57 @@ def kernel_for(engine: object) -> RolloutKernel | None:
     if HAVE_NUMBA and isinstance(engine, FastEngine):
         return RolloutKernel(engine)
     return None
+
+
+# -- compiling ahead of use ------------------------------------------------------------------
+
+# A two-coin task that exercises every part of the kernel (decisions, WAIT, an activity with
+# two outcomes, chaining, goal, dead end, horizon): the kernel's machine code depends on the
+# argument types only, so compiling it on this task compiles it for every task.
+_WARMUP_RULES = """
+domain warmup
+types { coin }
+objects { C1, C2 : coin }
+predicates { (heads coin) (lost coin) }
+activities { (flipping coin) }
+options { wait = on  discount = 0.9  horizon = 12 }
+rewards { goal = 10  step_cost = 1  time_cost = 0  dead_end = 10 }
+DecisionRule flip {
+  X: coin
+  { (flipping X)! (heads X)! }
+  { (flipping X)=1.0 }
+}
+Rule landed {
+  X: coin
+  { (Terminate flipping X) }
+  { (Terminate flipping X)! (flipping X)! (heads X) }
+  { (Terminate flipping X)! (flipping X)! (lost X) }
+  p=[.6 .4]
+}
+start { }
+goal { (heads C1) (heads C2) }
+deadend lost { X: coin { (lost X) } }
+"""
+
+
+def warmup() -> float:
+    """Compile the kernel (or load it from numba's cache) by running rollouts of a small
+    task once; returns the seconds it took. What ``relplan warmup`` calls. Without numba it
+    does nothing (0.0)."""
+    if not HAVE_NUMBA:
+        return 0.0
+    import time
+
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+
+    start = time.perf_counter()
+    result = load_text(_WARMUP_RULES, name="<warmup>")
+    assert result.domain is not None, [d.headline() for d in result.diagnostics]
+    engine = FastEngine(ground(result.domain))
+    rng = np.random.default_rng(0)
+    kernel = RolloutKernel(engine)
+    for depth in (None, 3):
+        batch = engine.reset(8, rng)
+        kernel.run(batch, rng, None, depth, 0, 0.5)
+    return time.perf_counter() - start

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -92,9 +93,10 @@ def test_factory_with_model_file(tmp_path: Path, toolbox, toolbox_dataset) -> No
     make_heuristic("ridge-FA", HeuristicRequest(task=other, model=tmp_path / "fa", force=True))
 
 
-def test_factory_with_data_file(toolbox, toolbox_data: Path, capsys) -> None:
+def test_factory_with_data_file(toolbox, toolbox_data: Path, caplog) -> None:
+    caplog.set_level(logging.INFO, logger="relplan")
     h = make_ridge_heuristic("ridge-F", HeuristicRequest(task=toolbox, data=toolbox_data))
-    assert h.kind == "state" and "fitted on" in capsys.readouterr().err
+    assert h.kind == "state" and "fitted on" in caplog.text
     other = toolbox.__class__(**{**toolbox.__dict__, "domain_hash": "f" * 16})
     with pytest.raises(HeuristicError, match="the data come from domain"):
         make_ridge_heuristic("ridge-F", HeuristicRequest(task=other, data=toolbox_data))
@@ -124,24 +126,27 @@ def test_data_with_success_counts_are_fitted_without_unreached_rows(
 
 
 def test_factory_default_model_is_built_once_and_cached(
-    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, capsys
+    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, caplog
 ) -> None:
+    # the notices go to the `relplan` logger (the CLI prints its INFO lines)
+    caplog.set_level(logging.INFO, logger="relplan")
     monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
     small = cache.Recipe(rollouts=20, explore_episodes=2, greedy_episodes=1)
     monkeypatch.setattr(cache, "DEFAULT_RECIPE", small)
     h = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
-    first = capsys.readouterr().err
-    assert "no --model or --data given" in first and "cached in" in first
-    assert len(first.strip().splitlines()) == 1
+    assert len(caplog.messages) == 1
+    assert "no --model or --data given" in caplog.messages[0] and "cached in" in caplog.text
+    caplog.clear()
     data, base = cache.cached_paths(toolbox, FeatureKind.F, small)
     assert data.exists() and base.with_name(base.name + ".npz").exists()
     assert str(data).startswith(str(tmp_path / "cache"))
     h2 = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
-    assert "using the cached default model" in capsys.readouterr().err
+    assert "using the cached default model" in caplog.text
     assert np.array_equal(h.model.coef, h2.model.coef)
     # another kind reuses the cached data, a quiet request says nothing
+    caplog.clear()
     make_heuristic("ridge-FA", HeuristicRequest(task=toolbox, quiet=True))
-    assert capsys.readouterr().err == ""
+    assert caplog.messages == []
     assert len(list(data.parent.glob("data-*.jsonl"))) == 1
 
 

@@ -162,12 +162,12 @@ def test_whole_episodes_are_identical(name: str, opts: MCOptions) -> None:
 
 
 def test_without_numba_mc_runs_the_numpy_loop(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(K, "HAVE_NUMBA", False)  # as if the `fast` extra were not installed
+    monkeypatch.setattr(K, "HAVE_NUMBA", False)  # as if numba could not be imported
     task = task_of(DOMAINS / "toolbox.rules")
     planner = MCPlanner(task, MCOptions(rollouts=8))
     assert planner.rollouts.kernel is None
     state = make_simulator_for(task, "fast").reset(1, np.random.default_rng(0))
     d = planner.plan(state, np.random.default_rng(0))
     assert d.visits.sum() == 8
-    with pytest.raises(ValueError, match="relplan\\[fast\\]"):
+    with pytest.raises(ValueError, match="engine numba needs numba, which cannot be imported"):
         MCPlanner(task, engine="numba")

@@ -1,0 +1,24 @@
+"""`relplan warmup`: compile the rollout kernel once, into numba's cache."""
+
+from __future__ import annotations
+
+from relplan.cli.app import app, out
+
+
+@app.command("warmup")
+def warmup_command() -> None:
+    """Compile the rollout kernel into numba's on-disk cache (or load it from there), so that
+    the first planning run does not wait for the compiler. Needed once per installation (and
+    after an upgrade); without numba there is nothing to compile."""
+    from relplan.about import numba_cache
+    from relplan.sim.kernel import HAVE_NUMBA, warmup
+
+    if not HAVE_NUMBA:
+        out.print("numba is not installed: relplan uses the numpy engine, nothing to compile")
+        return
+    seconds = warmup()
+    cache, entries = numba_cache()
+    out.print(
+        f"rollout kernel ready in {seconds:.1f} s (numba cache: {cache}, {entries} functions)",
+        markup=False,
+    )
