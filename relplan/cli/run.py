@@ -22,12 +22,19 @@ from relplan.sim.reference import ChainingError
 class PlannerName(StrEnum):
     mc = "mc"
     uct = "uct"
+    thts = "thts"
     random = "random"
 
 
 class Backup(StrEnum):
     max = "max"
     mean = "mean"
+    maxuct = "maxuct"
+
+
+class Init(StrEnum):
+    none = "none"
+    heuristic = "heuristic"
 
 
 class FirstAction(StrEnum):
@@ -44,7 +51,7 @@ class Engine(StrEnum):
 
 # A learned heuristic named without --depth: the thesis's best setting for mc (5 random
 # steps, then the heuristic); uct evaluates its new leaves with the heuristic directly.
-DEFAULT_DEPTH = {"mc": 5, "uct": 0}
+DEFAULT_DEPTH = {"mc": 5, "uct": 0, "thts": 0}
 
 
 @app.command("run")
@@ -52,8 +59,15 @@ def run(
     file: Path = typer.Argument(
         ..., help="The rules file (domain) to plan in.", show_default=False
     ),
-    planner: PlannerName = typer.Option(PlannerName.mc, "--planner", help="mc, uct or random."),
+    planner: PlannerName = typer.Option(
+        PlannerName.mc, "--planner", help="mc, uct, thts or random."
+    ),
     rollouts: int = typer.Option(100, "--rollouts", "-n", help="Rollouts (simulations) per step."),
+    time_limit: float | None = typer.Option(
+        None,
+        "--time-limit",
+        help="thts: seconds of search per decision instead of --rollouts simulations.",
+    ),
     depth: int | None = typer.Option(
         None,
         "--depth",
@@ -68,8 +82,12 @@ def run(
     force: bool = typer.Option(
         False, "--force", help="Use a model even if its domain hash differs."
     ),
-    backup: Backup = typer.Option(
-        Backup.max, "--backup", help="mc: Q = max (thesis) or mean return."
+    backup: Backup | None = typer.Option(
+        None,
+        "--backup",
+        help="mc: Q = max (thesis, the default) or mean return; thts: mean (Monte-Carlo, "
+        "the default) or maxuct (partial Bellman).",
+        show_default=False,
     ),
     first_action: FirstAction = typer.Option(
         FirstAction.random,
@@ -95,7 +113,18 @@ def run(
     ),
     exploration: float = typer.Option(1.0, "--exploration", help="uct: UCB1 exploration constant."),
     wave: int | None = typer.Option(
-        None, "--wave", help="uct: simulations run as one batch (default: sqrt of --rollouts)."
+        None,
+        "--wave",
+        help="uct, thts: simulations run as one batch (default: sqrt of --rollouts; "
+        "thts: 1 without a heuristic).",
+    ),
+    init: Init = typer.Option(
+        Init.none,
+        "--init",
+        help="thts: initialise new nodes' decisions from the heuristic (PROST) or not.",
+    ),
+    init_visits: int = typer.Option(
+        1, "--init-visits", help="thts: weight of the heuristic initialisation, in visits."
     ),
     episodes: int = typer.Option(10, "--episodes", "-e", help="Episodes to run."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random draw."),
@@ -117,6 +146,14 @@ def run(
         raise fail(f"--episodes must be at least 1 (got {episodes})")
     if rollouts < 1 and planner is not PlannerName.random:
         raise fail(f"--rollouts must be at least 1 (got {rollouts})")
+    if time_limit is not None:
+        if planner is not PlannerName.thts:
+            raise fail("--time-limit is a thts option", "use --planner thts, or --rollouts")
+        if not time_limit > 0:
+            raise fail(
+                f"--time-limit must be a positive number of seconds (got {time_limit:g})",
+                "e.g. --time-limit 0.05 for 50 ms of search per decision",
+            )
     if data is not None and not data.exists():
         raise fail(f"--data {data}: no such file", "check the path")
     if model is not None and not _model_exists(model):
@@ -151,7 +188,10 @@ def run(
             rollouts=rollouts,
             depth=depth,
             heuristic=h,
-            backup=backup.value,
+            backup=None if backup is None else backup.value,
+            time_limit=time_limit,
+            init=init.value,
+            init_visits=init_visits,
             first_action=first_action.value,
             rollout_dead_ends=rollout_dead_ends,
             thesis_terminal=thesis_terminal,
@@ -161,6 +201,11 @@ def run(
             engine=engine.value,
         )
         sim = make_simulator_for(task, engine.value)
+        if time_limit is not None:
+            from relplan.plan.thts import THTSPlanner
+
+            assert isinstance(the_planner, THTSPlanner)
+            the_planner.check_time_limit(sim.reset(1, np.random.default_rng(seed)))
     except ValueError as exc:
         raise fail(str(exc)) from None
 
@@ -198,13 +243,15 @@ def run(
             "domain_hash": task.domain_hash,
             "planner": planner.value,
             "rollouts": rollouts,
+            "time_limit": time_limit,
             "depth": depth,
             "heuristic": heuristic,
             "seed": seed,
         }
         out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
         return
-    _print_summary(task, planner.value, rollouts, depth, heuristic, summary)
+    budget = f"{rollouts} rollouts/step" if time_limit is None else f"{time_limit:g} s/step"
+    _print_summary(task, planner.value, budget, depth, heuristic, summary)
 
 
 def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
@@ -217,23 +264,48 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
         "depth": kw["depth"],
         "rollout_dead_ends": kw["rollout_dead_ends"],
     }
+    backup = kw["backup"]
+    if name is not PlannerName.thts and (kw["init"] != "none" or kw["init_visits"] != 1):
+        raise ValueError("--init and --init-visits are thts options")
     if name is PlannerName.mc:
         from relplan.plan.mc import MCOptions, MCPlanner
 
+        if backup == "maxuct":
+            raise ValueError("--backup maxuct is a thts backup: mc takes max or mean")
         opts = MCOptions(
             **common,  # type: ignore[arg-type]
-            backup=kw["backup"],  # type: ignore[arg-type]
+            backup=backup or "max",  # type: ignore[arg-type]
             first_action=kw["first_action"],  # type: ignore[arg-type]
             thesis_terminal=bool(kw["thesis_terminal"]),
             rollout_horizon=kw["rollout_horizon"],  # type: ignore[arg-type]
         )
         return MCPlanner(task, opts, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
-    from relplan.plan.uct import UCTOptions, UCTPlanner
-
     if kw["thesis_terminal"]:
         raise ValueError("--thesis-terminal is an mc option")
     if kw["rollout_horizon"] is not None:
         raise ValueError("--rollout-horizon is an mc option")
+    if name is PlannerName.thts:
+        from relplan.plan.thts import THTSOptions, THTSPlanner
+
+        if backup == "max":
+            raise ValueError(
+                "--backup max is mc's: thts backs up the mean (Monte-Carlo) or maxuct "
+                "(partial Bellman: max over decisions, expectation over outcomes)"
+            )
+        opts_t = THTSOptions(
+            **common,  # type: ignore[arg-type]
+            time_limit=kw["time_limit"],  # type: ignore[arg-type]
+            backup="maxuct" if backup == "maxuct" else "mc",
+            exploration=float(kw["exploration"]),  # type: ignore[arg-type]
+            wave=kw["wave"],  # type: ignore[arg-type]
+            init=kw["init"],  # type: ignore[arg-type]
+            init_visits=int(kw["init_visits"]),  # type: ignore[call-overload]
+        )
+        return THTSPlanner(task, opts_t, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
+    from relplan.plan.uct import UCTOptions, UCTPlanner
+
+    if backup is not None:
+        raise ValueError("--backup is an mc and thts option (uct backs up the mean)")
     opts_u = UCTOptions(
         **common,  # type: ignore[arg-type]
         exploration=float(kw["exploration"]),  # type: ignore[arg-type]
@@ -321,11 +393,11 @@ def _trace_line(task: GroundTask, episode: int, record: StepRecord) -> str:
 
 
 def _print_summary(
-    task: GroundTask, planner: str, rollouts: int, depth: int | None, heuristic: str, s: RunSummary
+    task: GroundTask, planner: str, budget: str, depth: int | None, heuristic: str, s: RunSummary
 ) -> None:
     from rich.table import Table
 
-    setting = f"{planner}" + ("" if planner == "random" else f", {rollouts} rollouts/step")
+    setting = f"{planner}" + ("" if planner == "random" else f", {budget}")
     if depth is not None:
         setting += f", depth {depth}, heuristic {heuristic}"
     table = Table(title=f"{task.name}: {setting}", show_header=False)

@@ -1,0 +1,29 @@
+"""`thts`: compiled trial-based heuristic tree search (Keller & Helmert, ICAPS 2013).
+
+The THTS framework, as PROST splits it, with each part in its own module:
+
+- :mod:`.tree` — decision and chance nodes in flat pools; a chance node's children keyed
+  by the resulting state (hash of facts and timers, compared in full);
+- :mod:`.select` — action selection: untried decisions first, then UCB1 with the reward
+  scale normalised by the range of returns seen;
+- outcome selection — by sampling: the decision is simulated on the node's state
+  (:mod:`.step`, the engine's own per-row functions, so durations and WAIT are the
+  engine's) and the child of the resulting state is followed;
+- :mod:`.backup` — Monte-Carlo (mean) or MaxUCT (partial Bellman: max over decisions,
+  sampled expectation over outcomes), with solved labels for terminal and deterministic
+  subtrees;
+- :mod:`.init` — initialisation of a new node's decisions from a heuristic, weighted in
+  virtual visits (PROST), or uniform (every decision tried first);
+- :mod:`.search` — trial length and leaf evaluation (a random rollout to the end, or k
+  random decisions plus the heuristic's value), the trial loop, waves;
+- :mod:`.planner` — budget (trials or seconds per decision), tree reuse between real
+  steps, the Decision.
+
+The hot loop is compiled with numba (``cache=True``). Without numba the same functions run
+as plain Python (same results, far slower); see docs/planners.md.
+"""
+
+from relplan.plan.thts.options import THTSOptions
+from relplan.plan.thts.planner import THTSPlanner
+
+__all__ = ["THTSOptions", "THTSPlanner"]

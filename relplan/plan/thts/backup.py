@@ -1,0 +1,96 @@
+"""Backup functions: how a trial's return updates the nodes on its path.
+
+* ``mc`` (Monte-Carlo, as ``uct``): a chance node's estimate is the mean of the returns
+  of the trials through it (plus the heuristic initialisation, weighted by its virtual
+  visits).
+* ``maxuct`` (partial Bellman, Keller & Helmert's MaxUCT): a chance node's estimate is the
+  expectation over the outcomes sampled so far, each weighted by how often it was sampled,
+  ``Q(s, a) = Σ_o n(o) (r(o) + γ V(o)) / Σ_o n(o)``; a decision node's value is the max
+  over its decisions that have an estimate, ``V(s) = max_a Q(s, a)``; a leaf's value is its
+  evaluation (rollout or heuristic). DP-UCT would weight outcomes by their probabilities,
+  which the engine does not give for chained world rules (one resulting state can come
+  from several draws), so the sampled frequencies stand in for them.
+
+**Solved labels** (both backups): a terminal state (goal, dead end, horizon, nothing
+applicable) is solved with value 0; a chance node is solved when its decision is
+deterministic from its state (no random choice decided the outcome) and its only child is
+solved, with ``Q = r + γ V(child)``; a decision node is solved when all its decisions are,
+with ``V = max Q``. Solved values are exact; trials stop at solved nodes and take their
+value, and a search whose root is solved stops early.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from relplan.plan.thts.select import MAXUCT, q_estimate
+from relplan.sim.kernel import njit
+
+
+@njit(cache=True, nogil=True)
+def chance_value(tree, j, gamma):  # pragma: no cover - compiled
+    """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children."""
+    s = 0.0
+    n = 0
+    ch = tree.c_child[j]
+    while ch >= 0:
+        s += tree.count[ch] * (tree.reward[ch] + gamma * tree.v[ch])
+        n += tree.count[ch]
+        ch = tree.sibling[ch]
+    return s / n if n > 0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def node_value(tree, node, backup, current):  # pragma: no cover - compiled
+    """Max over the node's decisions that have an estimate (``current`` if none has)."""
+    best = -np.inf
+    for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+        if tree.c_solved[j] or tree.c_n[j] > 0 or tree.c_init_n[j] > 0:
+            q = q_estimate(tree, j, backup, 0.0)
+            if q > best:
+                best = q
+    return best if best > -np.inf else current
+
+
+@njit(cache=True, nogil=True)
+def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
+    """Solved labels after a trial went node -> chance node j -> child."""
+    if tree.c_det[j] == 1 and tree.solved[child] and not tree.c_solved[j]:
+        tree.c_solved[j] = True
+        tree.c_q[j] = tree.reward[child] + gamma * tree.v[child]
+    if tree.solved[node]:
+        return
+    best = -np.inf
+    for k in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+        if not tree.c_solved[k]:
+            return
+        if tree.c_q[k] > best:
+            best = tree.c_q[k]
+    tree.solved[node] = True
+    tree.v[node] = best
+
+
+@njit(cache=True, nogil=True)
+def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):  # pragma: no cover
+    """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps."""
+    for k in range(length - 1, -1, -1):
+        node = path_dn[k]
+        j = path_cn[k]
+        child = path_dn[k + 1] if k + 1 < length else leaf
+        g = tree.reward[child] + gamma * g
+        tree.c_virtual[j] -= 1
+        tree.c_n[j] += 1
+        tree.c_w[j] += g
+        if g > tree.c_best[j]:
+            tree.c_best[j] = g
+        tree.n[node] += 1
+        if backup == MAXUCT and not tree.c_solved[j]:
+            tree.c_q[j] = chance_value(tree, j, gamma)
+        if solve:
+            label_solved(tree, node, j, child, gamma)
+        if backup == MAXUCT and not tree.solved[node]:
+            tree.v[node] = node_value(tree, node, backup, tree.v[node])
+    if g < tree.span[0]:
+        tree.span[0] = g
+    if g > tree.span[1]:
+        tree.span[1] = g

@@ -1,0 +1,83 @@
+"""Initialisation of a new decision node's decisions (PROST's heuristic initialisation).
+
+With ``init="heuristic"`` a new decision node is expanded at once and each applicable
+decision ``a`` is simulated once from it: ``Q₀(s, a) = r + γ V̂(s')`` (just ``r`` when ``s'``
+ends the episode), counted as ``init_visits`` virtual visits in UCB1 and in the mean
+backup, until real trials outweigh it (partial Bellman: until the decision has children
+of its own). The leaf's value is ``max_a Q₀(s, a)``: no rollout. ``V̂`` comes from the
+planner's heuristic in one batched call per wave, so the successor states are queued
+(:class:`~relplan.plan.thts.search.Wave` entries) and the values filled in before the
+wave's backups. With ``init="none"`` decisions start untried (uniform initialisation:
+every decision is tried once before UCB1 compares them, as in ``uct``).
+"""
+
+from __future__ import annotations
+
+from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
+from relplan.plan.thts.tree import add_chance_nodes
+from relplan.sim.kernel import njit
+
+INIT_NONE = 0
+INIT_HEURISTIC = 1
+KIND_LEAF = 0  # entry kinds: a trial's truncated rollout tail, or an initialisation
+KIND_INIT = 1
+OK = 0
+CHAINING = 2
+
+
+@njit(cache=True, nogil=True)
+def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult):  # pragma: no cover
+    """Queue row ``b``'s state for the heuristic: value = base + mult · V̂(state)."""
+    e = wv.n_e[0]
+    wv.n_e[0] = e + 1
+    wv.e_facts[e, :] = facts[b, :]
+    wv.e_timers[e, :] = timers[b, :]
+    wv.e_time[e] = time
+    wv.e_steps[e] = steps
+    wv.e_last[e] = last
+    wv.e_kind[e] = kind
+    wv.e_ref[e] = ref
+    wv.e_base[e] = base
+    wv.e_mult[e] = mult
+
+
+@njit(cache=True, nogil=True)
+def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch):  # pragma: no cover
+    """Expand ``node`` and queue one sampled successor per decision for the heuristic."""
+    c = applicable_row(kt, tree.facts, node, wv.app)
+    if c == 0:
+        tree.flag[node] = STUCK
+        tree.solved[node] = True
+        tree.v[node] = 0.0
+        return OK
+    add_chance_nodes(tree, node, wv.app)
+    rf, rt = wv.row_f, wv.row_t
+    for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+        rf[1, :] = tree.facts[node, :]
+        rt[1, :] = tree.timers[node, :]
+        a = tree.c_action[j]
+        r, flag, dur, rnd = step_row(kt, rf, rt, 1, tree.steps[node], a, rng, pcg, jumps, scratch)
+        if flag < 0:
+            return CHAINING
+        tree.c_det[j] = 0 if rnd else 1
+        tree.c_init_n[j] = init_visits
+        tree.c_init[j] = r
+        if flag == RUNNING:
+            push_entry(
+                wv,
+                rf,
+                rt,
+                1,
+                tree.time[node] + dur,
+                tree.steps[node] + 1,
+                a,
+                KIND_INIT,
+                j,
+                r,
+                kt.gamma,
+            )
+    tree.pending[node] = True
+    p = wv.n_pend[0]
+    wv.pend[p] = node
+    wv.n_pend[0] = p + 1
+    return OK

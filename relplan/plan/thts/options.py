@@ -1,0 +1,46 @@
+"""THTS options: budget, the parts of the search, and how leaves are evaluated."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+BACKUPS = ("mc", "maxuct")
+INITS = ("none", "heuristic")
+
+
+@dataclass(frozen=True)
+class THTSOptions:
+    rollouts: int = 100  # trials per real step (ignored when time_limit is set)
+    time_limit: float | None = None  # seconds of search per real step instead
+    backup: Literal["mc", "maxuct"] = "mc"
+    exploration: float = 1.0  # UCB1's constant, on the normalised reward scale
+    # leaf evaluation: None, a random rollout to the end of the episode; k, k random
+    # decisions then γ^k · V̂ (the heuristic's value; 0 without a heuristic)
+    depth: int | None = None
+    init: Literal["none", "heuristic"] = "none"  # new decision nodes' decisions from V̂
+    init_visits: int = 1  # the initial value's weight, in virtual visits
+    wave: int | None = None  # trials per batch (None: 1, or round(sqrt(N)) with a heuristic)
+    reuse: bool = True  # keep the subtree of the state reached between real steps
+    solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)
+    rollout_dead_ends: bool = True  # False: search the task without its dead-end conditions
+
+    def __post_init__(self) -> None:
+        if self.rollouts < 1:
+            raise ValueError(f"rollouts must be at least 1 (got {self.rollouts})")
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise ValueError(
+                f"time_limit must be a positive number of seconds (got {self.time_limit})"
+            )
+        if self.backup not in BACKUPS:
+            raise ValueError(f"backup must be one of {', '.join(BACKUPS)} (got {self.backup!r})")
+        if self.init not in INITS:
+            raise ValueError(f"init must be one of {', '.join(INITS)} (got {self.init!r})")
+        if not self.exploration >= 0:
+            raise ValueError(f"exploration must not be negative (got {self.exploration})")
+        if self.depth is not None and self.depth < 0:
+            raise ValueError(f"depth must not be negative (got {self.depth})")
+        if self.init_visits < 1:
+            raise ValueError(f"init_visits must be at least 1 (got {self.init_visits})")
+        if self.wave is not None and self.wave < 1:
+            raise ValueError(f"wave must be at least 1 (got {self.wave})")

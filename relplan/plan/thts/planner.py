@@ -1,0 +1,305 @@
+"""The THTS planner: the Python side of the compiled search (budget, tree reuse, Decision).
+
+The search itself runs in numba-compiled code (:mod:`.search`) on the kernel's tables of
+the task (:func:`relplan.sim.kernel.compile_task`). This class keeps the tree between
+real steps, runs the budget (trials, or seconds in chunks of trials timed from here),
+calls a Python :class:`~relplan.plan.heuristic.Heuristic` once per wave when one is
+needed, and turns the root's statistics into a :class:`~relplan.plan.protocol.Decision`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from relplan.ground.task import GroundTask
+from relplan.plan.heuristic import Heuristic
+from relplan.plan.mc import rollout_task
+from relplan.plan.protocol import Decision, argmax_ties, as_row, make_simulator_for
+from relplan.plan.thts import search as S
+from relplan.plan.thts.options import THTSOptions
+from relplan.plan.thts.select import MAXUCT, MC
+from relplan.plan.thts.step import make_scratch
+from relplan.plan.thts.tree import Tree, add_root, compact, find_reached, grow, make_tree
+from relplan.sim import reference as R
+from relplan.sim.batch import BatchState, Simulator
+from relplan.sim.engine import FastEngine
+from relplan.sim.kernel import _MASK64, HAVE_NUMBA, RolloutKernel, _pcg_jumps
+from relplan.sim.reference import ChainingError
+
+_RECENT_ROUNDS = 8
+
+
+class THTSPlanner:
+    """Trial-based heuristic tree search, compiled (see :mod:`relplan.plan.thts`)."""
+
+    name = "thts"
+
+    def __init__(
+        self,
+        task: GroundTask,
+        options: THTSOptions | None = None,
+        heuristic: Heuristic | None = None,
+        engine: str = "auto",
+        simulator: Simulator | None = None,
+    ):
+        self.task = task
+        self.options = opts = options or THTSOptions()
+        if engine not in ("auto", "numba"):
+            raise ValueError(
+                f"thts runs its own compiled search on the engine's tables: engine {engine!r} "
+                "does not apply (use auto or numba)"
+            )
+        if engine == "numba" and not HAVE_NUMBA:
+            raise ValueError("engine numba needs the numba package: pip install 'relplan[fast]'")
+        if opts.init == "heuristic" and heuristic is None:
+            raise ValueError("init 'heuristic' needs a heuristic (name one with --heuristic)")
+        sim = simulator if simulator is not None else make_simulator_for(rollout_task(task, opts))
+        if not isinstance(sim, FastEngine):
+            raise ValueError("thts needs the fast engine's tables (the reference cannot serve it)")
+        self.sim = sim
+        self.kt = RolloutKernel(sim).kt
+        # the heuristic is asked only where a value is wanted: truncated leaves or init
+        self.heuristic = heuristic if (opts.depth is not None or opts.init == "heuristic") else None
+        self.gamma = float(task.options.discount)
+        self.par = np.zeros(7)
+        self.par[S.P_BACKUP] = MAXUCT if opts.backup == "maxuct" else MC
+        self.par[S.P_EXPLORATION] = opts.exploration
+        self.par[S.P_DEPTH] = -1 if opts.depth is None else opts.depth
+        self.par[S.P_INIT] = 1 if opts.init == "heuristic" else 0
+        self.par[S.P_INIT_VISITS] = opts.init_visits
+        self.par[S.P_HAS_H] = 1.0 if self.heuristic is not None else 0.0
+        self.par[S.P_SOLVE] = 1.0 if opts.solve else 0.0
+        if opts.wave is not None:
+            self.wave = opts.wave
+        elif self.heuristic is not None:
+            self.wave = max(1, round(math.sqrt(opts.rollouts)))
+        else:
+            self.wave = 1
+        d = self.kt.n_decisions
+        entries = self.wave * (d if opts.init == "heuristic" else 1)
+        self.wv = S.make_wave(self.kt.n_facts, d, self.wave, self.kt.horizon, max(entries, d))
+        self.scratch = make_scratch(self.kt)
+        self.tree: Tree = make_tree(self.kt.n_facts)
+        self.root = -1
+        self.reused = 0
+
+    def reset(self) -> None:
+        self.tree = make_tree(self.kt.n_facts)
+        self.root = -1
+
+    # -- one real step ----------------------------------------------------------------
+
+    def plan(self, state: BatchState | R.State, rng: np.random.Generator) -> Decision:
+        row = as_row(self.task, state)
+        self._set_root(row)
+        tree, root = self.tree, self.root
+        self.reused = int(tree.n[root])
+        trials = self._search(rng, self.options.rollouts, self.options.time_limit)
+        tree, root = self.tree, self.root
+        if tree.ncn[root] == 0:
+            raise ValueError("the state has no applicable decision (is the episode over?)")
+        return self._decision(rng, trials)
+
+    def _set_root(self, row: BatchState) -> None:
+        facts = np.ascontiguousarray(row.facts, dtype=np.bool_)
+        timers = np.ascontiguousarray(row.timers, dtype=np.float64)
+        steps = int(row.steps[0])
+        if self.options.reuse and self.root >= 0:
+            node = int(find_reached(self.tree, self.root, facts, timers, steps))
+            if node >= 0:
+                self.tree, self.root = compact(self.tree, node)
+                return
+        self.tree = make_tree(self.kt.n_facts)
+        self.root = int(
+            add_root(self.tree, facts, timers, float(row.time[0]), steps, int(row.last[0]))
+        )
+
+    def _search(self, rng: np.random.Generator, n: int, limit: float | None) -> int:
+        """Run trials until ``n`` are done (or ``limit`` seconds have passed); the count."""
+        pcg, state = _pcg_of(rng)
+        jumps = _pcg_jumps(pcg) if pcg.size else np.empty((0, 4), dtype=np.uint64)
+        done = 0
+        start = time.perf_counter()
+        chunk = 1
+        try:
+            while not self.tree.solved[self.root]:
+                if limit is None:
+                    want = n - done
+                    if want <= 0:
+                        break
+                else:
+                    now = time.perf_counter()
+                    if done > 0 and now - start >= limit:
+                        break
+                    if done > 0:
+                        per = (now - start) / done
+                        chunk = int(min(max(1, (start + limit - now) / per / 2), 4 * chunk + 1))
+                    want = chunk
+                done += self._trials(want, rng, pcg, jumps)
+        finally:
+            if state is not None:
+                state["state"]["state"] = (int(pcg[0]) << 64) | int(pcg[1])
+                rng.bit_generator.state = state
+        return done
+
+    def _trials(self, want: int, rng, pcg, jumps) -> int:
+        """Up to ``want`` trials (fewer if the root gets solved); grows the pools as needed."""
+        d = self.kt.n_decisions
+        done = 0
+        while done < want and not self.tree.solved[self.root]:
+            size = self.tree.size
+            self.tree = grow(self.tree, int(size[0]) + 2, int(size[1]) + 2 * d + 1)
+            if self.heuristic is None:
+                k, status = S.run_trials(
+                    self.tree,
+                    self.kt,
+                    self.root,
+                    want - done,
+                    self.wave,
+                    self.wv,
+                    self.par,
+                    rng,
+                    pcg,
+                    jumps,
+                    self.scratch,
+                )
+            else:
+                k, status = S.descend_wave(
+                    self.tree,
+                    self.kt,
+                    self.root,
+                    min(self.wave, want - done),
+                    self.wv,
+                    self.par,
+                    rng,
+                    pcg,
+                    jumps,
+                    self.scratch,
+                )
+                S.finish_wave(self.tree, self.kt, k, self.wv, self._values(), self.par)
+            done += int(k)
+            if status == S.CHAINING:
+                self._chaining_error()
+            if status == S.FULL:
+                size = self.tree.size
+                self.tree = grow(self.tree, 2 * int(size[0]) + 2, 2 * int(size[1]) + 2 * d + 1)
+        return done
+
+    def _values(self) -> np.ndarray:
+        """The heuristic's values of the states the wave queued."""
+        wv = self.wv
+        m = int(wv.n_e[0])
+        if m == 0 or self.heuristic is None:
+            return np.zeros(1)
+        bs = BatchState(
+            facts=wv.e_facts[:m].copy(),
+            timers=wv.e_timers[:m].copy(),
+            time=wv.e_time[:m].copy(),
+            steps=wv.e_steps[:m].copy(),
+            last=wv.e_last[:m].copy(),
+            success=np.zeros(m, dtype=bool),
+            dead_end=np.zeros(m, dtype=bool),
+            truncated=np.zeros(m, dtype=bool),
+        )
+        values = self.heuristic.state_values(bs, self.sim.applicable(bs))
+        return np.ascontiguousarray(values, dtype=np.float64)
+
+    def _chaining_error(self) -> None:
+        last_round = self.scratch[7]
+        top = int(last_round.max())
+        looping = np.flatnonzero(last_round >= top - _RECENT_ROUNDS)
+        self.reset()
+        raise ChainingError(
+            [self.task.world_rules[i].name for i in looping], int(self.kt.max_chaining)
+        )
+
+    def _decision(self, rng: np.random.Generator, trials: int) -> Decision:
+        tree, root = self.tree, self.root
+        d = self.kt.n_decisions
+        c0, k = int(tree.cn0[root]), int(tree.ncn[root])
+        cn = np.arange(c0, c0 + k)
+        actions = tree.c_action[cn]
+        applicable = np.zeros(d, dtype=bool)
+        applicable[actions] = True
+        n = tree.c_n[cn]
+        ni = tree.c_init_n[cn]
+        solved = tree.c_solved[cn]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_c = np.where(n > 0, tree.c_w[cn] / np.maximum(n, 1), np.nan)
+            if self.options.backup == "maxuct":
+                q_c = np.where(n > 0, tree.c_q[cn], np.where(ni > 0, tree.c_init[cn], np.nan))
+            else:
+                q_c = np.where(
+                    n + ni > 0,
+                    (tree.c_w[cn] + tree.c_init[cn] * ni) / np.maximum(n + ni, 1),
+                    np.nan,
+                )
+        q_c = np.where(solved, tree.c_q[cn], q_c)
+        q, mean, best = (np.full(d, np.nan) for _ in range(3))
+        visits = np.zeros(d, dtype=np.int64)
+        q[actions] = q_c
+        mean[actions] = mean_c
+        best[actions] = np.where(n > 0, tree.c_best[cn], np.nan)
+        visits[actions] = n
+        known = ~np.isnan(q)
+        action = argmax_ties(np.where(known, q, -np.inf), known & applicable, rng)
+        return Decision(
+            action=action,
+            applicable=applicable,
+            q=q,
+            best=best,
+            mean=mean,
+            visits=visits,
+            rollouts=trials,
+            info={
+                "reused_simulations": float(self.reused),
+                "solved": float(bool(tree.solved[root])),
+                "tree_nodes": float(tree.size[0]),
+            },
+        )
+
+    # -- budget checks --------------------------------------------------------------------
+
+    def seconds_per_trial(self, state: BatchState | R.State, trials: int = 20) -> float:
+        """The cost of one trial from ``state``, measured (compiled code warmed up first) on a
+        throwaway tree; the planner's own tree is left as it was."""
+        saved = self.tree, self.root, self.reused
+        rng = np.random.default_rng(0)
+        try:
+            self.reset()
+            self._set_root(as_row(self.task, state))
+            self._search(rng, 1, None)  # compiles (or loads the cache) on the first call
+            self.reset()
+            self._set_root(as_row(self.task, state))
+            t = time.perf_counter()
+            done = self._search(rng, trials, None)
+            return (time.perf_counter() - t) / max(done, 1)
+        finally:
+            self.tree, self.root, self.reused = saved
+
+    def check_time_limit(self, state: BatchState | R.State) -> None:
+        """ValueError when ``time_limit`` is below the cost of one trial from ``state``."""
+        limit = self.options.time_limit
+        if limit is None:
+            return
+        cost = self.seconds_per_trial(state)
+        if limit < cost:
+            raise ValueError(
+                f"time limit {limit:g} s is below the cost of one simulation on this task "
+                f"({cost * 1000:.3g} ms measured from the start state): give at least "
+                f"{cost:.2g} s per decision, or a budget in simulations (--rollouts)"
+            )
+
+
+def _pcg_of(rng: np.random.Generator):
+    """The kernel's copy of a PCG64 generator's state (empty for other bit generators)."""
+    bits = rng.bit_generator
+    if type(bits) is not np.random.PCG64:
+        return np.empty(0, dtype=np.uint64), None
+    state = bits.state
+    s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
+    pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
+    return pcg, state

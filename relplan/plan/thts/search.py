@@ -1,0 +1,249 @@
+"""The trial loop (numba ``njit``): descend from the root, evaluate the leaf, back up.
+
+One **trial** (the budget unit, as one rollout in ``mc`` or one simulation in ``uct``):
+
+1. From the root, in each decision node not yet solved: expand it if needed (one chance
+   node per applicable decision), select a decision (:mod:`.select`), simulate it on the
+   node's state (:mod:`.step`, the engine's semantics) and follow the child of the
+   resulting state (outcome selection by sampling: each outcome is reached in
+   proportion to its probability), creating it if it is new.
+2. The trial stops at the first new decision node, or at a solved one. A new
+   non-terminal leaf is evaluated by a random rollout to the end of the episode, or by
+   ``depth`` random decisions plus ``γ^depth · V̂`` (``depth = 0``: ``V̂`` of the leaf
+   itself), or, with heuristic initialisation (:mod:`.init`), by the best of its
+   decisions' initial values.
+3. The return is backed up along the path (:mod:`.backup`).
+
+Trials run in **waves** of ``w``: a wave's trials descend one after the other, a virtual
+visit per selection spreading them, and are backed up together once the heuristic values
+they asked for are known (one batched call of a Python heuristic per wave, between
+:func:`descend_wave` and :func:`finish_wave`). Without a Python heuristic nothing waits,
+:func:`run_trials` runs the whole budget in one call and ``w = 1`` is sequential THTS.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from relplan.plan.thts.backup import backup_trial
+from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
+from relplan.plan.thts.select import MAXUCT, ucb1
+from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
+from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
+from relplan.sim.kernel import njit
+
+FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
+
+# indices into the float parameter vector ``par``
+P_BACKUP, P_EXPLORATION, P_DEPTH, P_INIT, P_INIT_VISITS, P_HAS_H, P_SOLVE = range(7)
+
+
+class Wave(NamedTuple):
+    """Per-wave work arrays: the trials' paths and leaves, the heuristic's queue."""
+
+    path_dn: np.ndarray  # (W, L) int64 decision nodes of each trial's path
+    path_cn: np.ndarray  # (W, L) int64 the chance nodes taken
+    path_len: np.ndarray  # (W,) int64
+    leaf: np.ndarray  # (W,) int64 the decision node the trial stopped at
+    val: np.ndarray  # (W,) float64 the leaf's value from the trial's own evaluation
+    use_node: np.ndarray  # (W,) bool: take the leaf node's value instead
+    e_facts: np.ndarray  # (E, F) bool states queued for the heuristic
+    e_timers: np.ndarray  # (E, F)
+    e_time: np.ndarray  # (E,)
+    e_steps: np.ndarray  # (E,) int64
+    e_last: np.ndarray  # (E,) int64
+    e_kind: np.ndarray  # (E,) int64 init.KIND_LEAF (ref: trial) or KIND_INIT (ref: chance node)
+    e_ref: np.ndarray  # (E,) int64
+    e_base: np.ndarray  # (E,) value = base + mult * V̂
+    e_mult: np.ndarray  # (E,)
+    n_e: np.ndarray  # (1,) int64 entries queued
+    pend: np.ndarray  # (W + 1,) int64 nodes initialised in this wave
+    n_pend: np.ndarray  # (1,) int64
+    row_f: np.ndarray  # (2, F) bool scratch states
+    row_t: np.ndarray  # (2, F)
+    app: np.ndarray  # (D,) bool scratch
+
+
+def make_wave(n_facts: int, n_decisions: int, width: int, horizon: int, entries: int) -> Wave:
+    w, e, f = width, max(entries, 1), n_facts
+    return Wave(
+        path_dn=np.zeros((w, horizon + 1), dtype=np.int64),
+        path_cn=np.zeros((w, horizon + 1), dtype=np.int64),
+        path_len=np.zeros(w, dtype=np.int64),
+        leaf=np.zeros(w, dtype=np.int64),
+        val=np.zeros(w),
+        use_node=np.zeros(w, dtype=np.bool_),
+        e_facts=np.zeros((e, f), dtype=np.bool_),
+        e_timers=np.zeros((e, f)),
+        e_time=np.zeros(e),
+        e_steps=np.zeros(e, dtype=np.int64),
+        e_last=np.zeros(e, dtype=np.int64),
+        e_kind=np.zeros(e, dtype=np.int64),
+        e_ref=np.zeros(e, dtype=np.int64),
+        e_base=np.zeros(e),
+        e_mult=np.zeros(e),
+        n_e=np.zeros(1, dtype=np.int64),
+        pend=np.zeros(w + 1, dtype=np.int64),
+        n_pend=np.zeros(1, dtype=np.int64),
+        row_f=np.zeros((2, f), dtype=np.bool_),
+        row_t=np.zeros((2, f)),
+        app=np.zeros(max(n_decisions, 1), dtype=np.bool_),
+    )
+
+
+@njit(cache=True, nogil=True)
+def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+    """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued)."""
+    D = kt.n_decisions
+    init = int(par[P_INIT]) == INIT_HEURISTIC
+    if tree.size[0] + 1 > tree.n.size or tree.size[1] + 2 * D > tree.c_n.size:
+        return FULL
+    if wv.n_e[0] + D > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
+        return FULL
+    backup = int(par[P_BACKUP])
+    iv = int(par[P_INIT_VISITS])
+    rf, rt = wv.row_f, wv.row_t
+    node = root
+    length = 0
+    wv.use_node[i] = True
+    wv.val[i] = 0.0
+    while True:
+        if tree.solved[node] or tree.pending[node]:
+            break
+        if tree.cn0[node] < 0:
+            if init:
+                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch)
+                if status != OK:
+                    return status
+                break
+            if applicable_row(kt, tree.facts, node, wv.app) == 0:
+                tree.flag[node] = STUCK
+                tree.solved[node] = True
+                tree.v[node] = 0.0
+                break
+            add_chance_nodes(tree, node, wv.app)
+        j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, rng, pcg)
+        tree.c_virtual[j] += 1
+        a = tree.c_action[j]
+        rf[0, :] = tree.facts[node, :]
+        rt[0, :] = tree.timers[node, :]
+        r, flag, dur, rnd = step_row(kt, rf, rt, 0, tree.steps[node], a, rng, pcg, jumps, scratch)
+        if flag < 0:
+            return CHAINING
+        if tree.c_det[j] < 0:
+            tree.c_det[j] = 0 if rnd else 1
+        h = state_hash(rf, rt, 0)
+        child = find_child(tree, j, h, rf, rt, 0)
+        wv.path_dn[i, length] = node
+        wv.path_cn[i, length] = j
+        length += 1
+        if child >= 0:
+            tree.count[child] += 1
+            node = child
+            continue
+        steps = tree.steps[node] + 1
+        child = add_node(tree, rf, rt, 0, tree.time[node] + dur, steps, a, flag, h)
+        tree.reward[child] = r
+        tree.count[child] = 1
+        tree.sibling[child] = tree.c_child[j]
+        tree.c_child[j] = child
+        node = child
+        if flag != RUNNING:
+            break
+        if init:
+            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch)
+            if status != OK:
+                return status
+            break
+        depth = int(par[P_DEPTH])
+        g, disc, rflag, taken, elapsed, last = random_rollout(
+            kt, rf, rt, 0, steps, depth, rng, pcg, jumps, scratch, wv.app
+        )
+        if rflag < 0:
+            return CHAINING
+        wv.use_node[i] = False
+        wv.val[i] = g
+        if rflag == RUNNING and par[P_HAS_H] > 0:
+            push_entry(
+                wv,
+                rf,
+                rt,
+                0,
+                tree.time[node] + elapsed,
+                steps + taken,
+                a if last < 0 else last,
+                KIND_LEAF,
+                i,
+                g,
+                disc,
+            )
+        break
+    wv.leaf[i] = node
+    wv.path_len[i] = length
+    return OK
+
+
+@njit(cache=True, nogil=True)
+def descend_wave(tree, kt, root, w, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+    """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
+    wv.n_e[0] = 0
+    wv.n_pend[0] = 0
+    for i in range(w):
+        status = descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch)
+        if status != OK:
+            return i, status
+        if tree.solved[root]:
+            return i + 1, OK
+    return w, OK
+
+
+@njit(cache=True, nogil=True)
+def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
+    """Fill in the heuristic's ``values`` for the queued entries, then back up ``k`` trials."""
+    gamma = kt.gamma
+    backup = int(par[P_BACKUP])
+    solve = par[P_SOLVE] > 0
+    for e in range(wv.n_e[0]):
+        v = wv.e_base[e] + wv.e_mult[e] * values[e]
+        if wv.e_kind[e] == KIND_LEAF:
+            wv.val[wv.e_ref[e]] = v
+        else:
+            tree.c_init[wv.e_ref[e]] = v
+    for p in range(wv.n_pend[0]):
+        node = wv.pend[p]
+        best = -np.inf
+        for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+            if tree.c_init[j] > best:
+                best = tree.c_init[j]
+        tree.v[node] = best if best > -np.inf else 0.0
+        tree.pending[node] = False
+    for i in range(k):
+        leaf = wv.leaf[i]
+        if wv.use_node[i]:
+            g = tree.v[leaf]
+        else:
+            g = wv.val[i]
+            if tree.n[leaf] == 0:
+                tree.v[leaf] = g
+        tree.n[leaf] += 1
+        backup_trial(
+            tree, wv.path_dn[i], wv.path_cn[i], wv.path_len[i], leaf, g, backup, solve, gamma
+        )
+
+
+@njit(cache=True, nogil=True)
+def run_trials(tree, kt, root, n, w, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+    """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
+    truncated rollouts). Returns (trials done, status); stops early once the root is solved."""
+    values = np.zeros(1)
+    done = 0
+    while done < n and not tree.solved[root]:
+        m = min(w, n - done)
+        k, status = descend_wave(tree, kt, root, m, wv, par, rng, pcg, jumps, scratch)
+        finish_wave(tree, kt, k, wv, values, par)
+        done += k
+        if status != OK:
+            return done, status
+    return done, OK

@@ -1,0 +1,278 @@
+"""The search tree as flat node pools (numba-friendly): decision nodes and chance nodes.
+
+A **decision node** holds a state (facts, timers, time, steps, last decision, end flag)
+and its statistics (trials through it ``n``, value estimate ``v``, solved label). Its
+chance nodes, one per applicable decision, sit in one contiguous block
+``cn0 .. cn0 + ncn`` made when the node is expanded. A **chance node** (a state and a
+decision) holds the trials through it (``c_n``), their summed and best return, its
+value estimate ``c_q``, the heuristic's initial value with its weight in virtual visits
+(``c_init``, ``c_init_n``), the trials of the current wave still under way
+(``c_virtual``), whether the decision is deterministic from that state (``c_det``: -1
+not yet known, 0 stochastic, 1 deterministic) and its solved label. Its children are the
+decision nodes of the **resulting states** seen so far, a linked list through
+``sibling``, keyed by a hash of facts and timers (compared in full on a hash match);
+each child records the transition's reward and how often it was sampled (``count``).
+
+Pools grow by doubling (:func:`grow`); between real steps the subtree that is kept is
+copied to the front of the pools (:func:`compact`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from relplan.plan.thts.step import RUNNING
+from relplan.sim.kernel import njit
+
+
+class Tree(NamedTuple):
+    # decision nodes
+    facts: np.ndarray  # (C, F) bool
+    timers: np.ndarray  # (C, F) float64
+    time: np.ndarray  # (C,) float64
+    steps: np.ndarray  # (C,) int64
+    last: np.ndarray  # (C,) int64
+    flag: np.ndarray  # (C,) int64, step.RUNNING / SUCCESS / DEAD_END / TRUNCATED / STUCK
+    hash: np.ndarray  # (C,) uint64
+    n: np.ndarray  # (C,) int64 trials that reached the node
+    v: np.ndarray  # (C,) float64 value estimate (exact once solved)
+    solved: np.ndarray  # (C,) bool
+    pending: np.ndarray  # (C,) bool, its value waits for the heuristic (current wave)
+    cn0: np.ndarray  # (C,) int64 first chance node, -1 until expanded
+    ncn: np.ndarray  # (C,) int64
+    reward: np.ndarray  # (C,) float64 reward of the transition into the node
+    count: np.ndarray  # (C,) int64 times its parent chance node sampled it
+    sibling: np.ndarray  # (C,) int64 next child of the same chance node, -1 at the end
+    # chance nodes
+    c_action: np.ndarray  # (K,) int64
+    c_n: np.ndarray  # (K,) int64 completed trials
+    c_virtual: np.ndarray  # (K,) int64 trials of the current wave under way
+    c_w: np.ndarray  # (K,) float64 sum of the trials' returns
+    c_best: np.ndarray  # (K,) float64 best return
+    c_q: np.ndarray  # (K,) float64 value estimate (partial Bellman; exact once solved)
+    c_init: np.ndarray  # (K,) float64 heuristic initial value
+    c_init_n: np.ndarray  # (K,) int64 its weight in virtual visits (0: none)
+    c_child: np.ndarray  # (K,) int64 first child decision node, -1: none yet
+    c_det: np.ndarray  # (K,) int64 -1 unknown, 0 stochastic, 1 deterministic
+    c_solved: np.ndarray  # (K,) bool
+    # [decision nodes used, chance nodes used]
+    size: np.ndarray  # (2,) int64
+    # [lowest, highest] trial return seen (UCB1's scale)
+    span: np.ndarray  # (2,) float64
+
+
+_DN = (
+    "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling".split()
+)
+_CN = "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved".split()
+_FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1}
+
+
+def make_tree(n_facts: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
+    """Empty pools for ``dn_cap`` decision and ``cn_cap`` chance nodes."""
+    dtypes = {
+        "facts": np.bool_,
+        "timers": np.float64,
+        "time": np.float64,
+        "hash": np.uint64,
+        "v": np.float64,
+        "solved": np.bool_,
+        "pending": np.bool_,
+        "reward": np.float64,
+        "c_w": np.float64,
+        "c_best": np.float64,
+        "c_q": np.float64,
+        "c_init": np.float64,
+        "c_solved": np.bool_,
+    }
+    arrays = {}
+    for name in _DN:
+        shape = (dn_cap, n_facts) if name in ("facts", "timers") else (dn_cap,)
+        arrays[name] = np.full(shape, _FILL.get(name, 0), dtype=dtypes.get(name, np.int64))
+    for name in _CN:
+        arrays[name] = np.full(cn_cap, _FILL.get(name, 0), dtype=dtypes.get(name, np.int64))
+    arrays["size"] = np.zeros(2, dtype=np.int64)
+    arrays["span"] = np.array([np.inf, -np.inf])
+    return Tree(**arrays)
+
+
+def grow(tree: Tree, dn_need: int, cn_need: int) -> Tree:
+    """A tree with room for at least ``dn_need`` decision and ``cn_need`` chance nodes."""
+    dn_cap, cn_cap = tree.n.size, tree.c_n.size
+    if dn_need <= dn_cap and cn_need <= cn_cap:
+        return tree
+    new = make_tree(
+        tree.facts.shape[1],
+        max(dn_cap, _pow2(dn_need)),
+        max(cn_cap, _pow2(cn_need)),
+    )
+    d, c = int(tree.size[0]), int(tree.size[1])
+    for name in _DN:
+        getattr(new, name)[:d] = getattr(tree, name)[:d]
+    for name in _CN:
+        getattr(new, name)[:c] = getattr(tree, name)[:c]
+    new.size[:] = tree.size
+    new.span[:] = tree.span
+    return new
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(0, int(n) - 1).bit_length()
+
+
+def compact(tree: Tree, root: int) -> tuple[Tree, int]:
+    """The subtree under ``root`` moved to the front of the pools (root = node 0)."""
+    dn_order, cn_order = _subtree_order(tree, root)
+    d, c = dn_order.size, cn_order.size
+    dn_map = np.full(tree.n.size, -1, dtype=np.int64)
+    dn_map[dn_order] = np.arange(d)
+    cn_map = np.full(tree.c_n.size, -1, dtype=np.int64)
+    cn_map[cn_order] = np.arange(c)
+    new = make_tree(tree.facts.shape[1], max(64, _pow2(2 * d)), max(256, _pow2(2 * c)))
+    for name in _DN:
+        getattr(new, name)[:d] = getattr(tree, name)[dn_order]
+    for name in _CN:
+        getattr(new, name)[:c] = getattr(tree, name)[cn_order]
+    expanded = new.cn0[:d] >= 0
+    new.cn0[:d][expanded] = cn_map[new.cn0[:d][expanded]]
+    has_sib = new.sibling[:d] >= 0
+    new.sibling[:d][has_sib] = dn_map[new.sibling[:d][has_sib]]
+    new.sibling[0] = -1  # the new root's siblings stay behind
+    has_child = new.c_child[:c] >= 0
+    new.c_child[:c][has_child] = dn_map[new.c_child[:c][has_child]]
+    new.size[:] = (d, c)
+    new.span[:] = tree.span
+    return new, 0
+
+
+@njit(cache=True, nogil=True)
+def _subtree_order(tree, root):  # pragma: no cover - compiled
+    """Decision nodes of the subtree in breadth-first order, and their chance nodes in
+    block order (so each node's block stays contiguous)."""
+    d_cap = tree.n.size
+    dn = np.empty(d_cap, dtype=np.int64)
+    cn = np.empty(tree.c_n.size, dtype=np.int64)
+    dn[0] = root
+    nd, nc, head = 1, 0, 0
+    while head < nd:
+        x = dn[head]
+        head += 1
+        c0 = tree.cn0[x]
+        if c0 < 0:
+            continue
+        for j in range(c0, c0 + tree.ncn[x]):
+            cn[nc] = j
+            nc += 1
+            ch = tree.c_child[j]
+            while ch >= 0:
+                dn[nd] = ch
+                nd += 1
+                ch = tree.sibling[ch]
+    return dn[:nd].copy(), cn[:nc].copy()
+
+
+@njit(cache=True, nogil=True, inline="always")
+def state_hash(facts, timers, b):  # pragma: no cover - compiled
+    """FNV-1a over the row's facts and the bits of its running timers."""
+    h = np.uint64(14695981039346656037)
+    prime = np.uint64(1099511628211)
+    bits = timers[b].view(np.uint64)
+    for f in range(facts.shape[1]):
+        if facts[b, f]:
+            h = (h ^ np.uint64(f + 1)) * prime
+            if bits[f] != 0:
+                h = (h ^ bits[f]) * prime
+    return h
+
+
+@njit(cache=True, nogil=True)
+def same_state(tree, node, facts, timers, b):  # pragma: no cover - compiled
+    for f in range(facts.shape[1]):
+        if tree.facts[node, f] != facts[b, f] or tree.timers[node, f] != timers[b, f]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def find_child(tree, cn, h, facts, timers, b):  # pragma: no cover - compiled
+    """The child of chance node ``cn`` holding row ``b``'s state, or -1."""
+    ch = tree.c_child[cn]
+    while ch >= 0:
+        if tree.hash[ch] == h and same_state(tree, ch, facts, timers, b):
+            return ch
+        ch = tree.sibling[ch]
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no cover
+    """A new decision node for row ``b``'s state (unexpanded, unlinked); its index."""
+    i = tree.size[0]
+    tree.size[0] = i + 1
+    tree.facts[i, :] = facts[b, :]
+    tree.timers[i, :] = timers[b, :]
+    tree.time[i] = time
+    tree.steps[i] = steps
+    tree.last[i] = last
+    tree.flag[i] = flag
+    tree.hash[i] = h
+    tree.n[i] = 0
+    tree.v[i] = 0.0
+    tree.solved[i] = flag != RUNNING
+    tree.pending[i] = False
+    tree.cn0[i] = -1
+    tree.ncn[i] = 0
+    tree.reward[i] = 0.0
+    tree.count[i] = 0
+    tree.sibling[i] = -1
+    return i
+
+
+@njit(cache=True, nogil=True)
+def add_chance_nodes(tree, node, app):  # pragma: no cover - compiled
+    """Expand ``node``: one chance node per applicable decision (``app``: (D,) bool)."""
+    c0 = tree.size[1]
+    k = 0
+    for d in range(app.size):
+        if app[d]:
+            j = c0 + k
+            tree.c_action[j] = d
+            tree.c_n[j] = 0
+            tree.c_virtual[j] = 0
+            tree.c_w[j] = 0.0
+            tree.c_best[j] = -np.inf
+            tree.c_q[j] = 0.0
+            tree.c_init[j] = 0.0
+            tree.c_init_n[j] = 0
+            tree.c_child[j] = -1
+            tree.c_det[j] = -1
+            tree.c_solved[j] = False
+            k += 1
+    tree.size[1] = c0 + k
+    tree.cn0[node] = c0
+    tree.ncn[node] = k
+    return k
+
+
+@njit(cache=True, nogil=True)
+def add_root(tree, facts, timers, time, steps, last):  # pragma: no cover - compiled
+    """A new root for the one-row state ``facts[0]``, ``timers[0]`` (not done)."""
+    return add_node(
+        tree, facts, timers, 0, time, steps, last, RUNNING, state_hash(facts, timers, 0)
+    )
+
+
+@njit(cache=True, nogil=True)
+def find_reached(tree, root, facts, timers, steps):  # pragma: no cover - compiled
+    """The root's grandchild holding the one-row state (the state the episode reached), or -1."""
+    h = state_hash(facts, timers, 0)
+    c0 = tree.cn0[root]
+    if c0 < 0:
+        return -1
+    for j in range(c0, c0 + tree.ncn[root]):
+        ch = find_child(tree, j, h, facts, timers, 0)
+        if ch >= 0 and tree.steps[ch] == steps:
+            return ch
+    return -1

@@ -1,0 +1,238 @@
+"""thts: the compiled THTS tree search (decision and chance nodes, backups, solved labels,
+heuristic leaves and initialisation, tree reuse, budgets, determinism)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from relplan.ground import ground
+from relplan.lang.load import load_text
+from relplan.plan.episode import run_episode, run_episodes
+from relplan.plan.protocol import make_simulator_for
+from relplan.plan.random_policy import RandomPlanner
+from relplan.plan.thts import THTSOptions, THTSPlanner
+from relplan.sim.reference import ChainingError
+
+# tiny without the coin: every decision is deterministic, so the root can be solved
+SURE = """
+domain sure
+types { item }
+objects { A : item }
+predicates { (done item) (broken item) (half item) }
+options { wait = off horizon = 6 }
+rewards { goal = 10 step_cost = 1 dead_end = 10 }
+DecisionRule fix { X: item { (done X)! (broken X)! (half X)! } { (half X) } }
+DecisionRule finish { X: item { (half X) (done X)! } { (done X) } }
+DecisionRule smash { X: item { (done X)! (broken X)! } { (broken X) } }
+start { }
+goal { (done A) }
+deadend { X: item { (broken X) } }
+"""
+
+
+class Optimist:
+    """V̂ = 100 for every live state."""
+
+    name, kind = "optimist", "state"
+
+    def state_values(self, bs, applicable):
+        return np.where(bs.done, 0.0, 100.0)
+
+    def action_values(self, bs, applicable):
+        raise NotImplementedError
+
+
+def _start(task):
+    return make_simulator_for(task).reset(1, np.random.default_rng(0))
+
+
+@pytest.fixture(scope="module")
+def sure():
+    return ground(load_text(SURE, "sure.rules").domain)
+
+
+@pytest.mark.parametrize("backup", ["mc", "maxuct"])
+def test_finds_the_goal_with_exact_values(tiny, backup):
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=40, backup=backup))
+    d = planner.plan(_start(tiny), np.random.default_rng(1))
+    fix, smash = tiny.decision_index("fix A"), tiny.decision_index("smash A")
+    assert d.action == fix
+    assert d.q[fix] == 9.0 and d.q[smash] == -11.0  # deterministic ends, exact
+    assert d.visits.sum() == d.rollouts == 40
+    assert (d.visits[d.applicable] > 0).all()
+
+
+def test_mean_backup_spends_most_trials_on_the_best_action(tiny):
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=40, backup="mc"))
+    d = planner.plan(_start(tiny), np.random.default_rng(1))
+    assert d.visits[tiny.decision_index("fix A")] == d.visits.max()
+
+
+def test_maxuct_labels_deterministic_ends_solved_and_skips_them(tiny):
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=40, backup="maxuct"))
+    d = planner.plan(_start(tiny), np.random.default_rng(1))
+    fix, smash, flip = (tiny.decision_index(f"{a} A") for a in ("fix", "smash", "flip"))
+    tree, root = planner.tree, planner.root
+    cn = {int(tree.c_action[j]): j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])}
+    assert tree.c_solved[cn[fix]] and tree.c_solved[cn[smash]]
+    assert not tree.c_solved[cn[flip]]  # the coin is random: never solved
+    assert tree.c_det[cn[flip]] == 0 and tree.c_det[cn[fix]] == 1
+    # solved decisions are not selected again: one trial each, the rest on the coin
+    assert d.visits[fix] == 1 and d.visits[smash] == 1 and d.visits[flip] == 38
+    # flip then fix: -1 + 9, the partial Bellman value over both outcomes
+    assert d.q[flip] == pytest.approx(8.0)
+
+
+def test_a_solved_root_stops_the_search_early(sure):
+    planner = THTSPlanner(sure, THTSOptions(rollouts=50, backup="maxuct"))
+    d = planner.plan(_start(sure), np.random.default_rng(0))
+    assert d.info["solved"] == 1.0 and d.rollouts < 50
+    fix, smash = sure.decision_index("fix A"), sure.decision_index("smash A")
+    assert d.action == fix and d.q[fix] == 8.0 and d.q[smash] == -11.0
+    # without solved labels the whole budget is spent
+    d2 = THTSPlanner(sure, THTSOptions(rollouts=50, backup="maxuct", solve=False)).plan(
+        _start(sure), np.random.default_rng(0)
+    )
+    assert d2.rollouts == 50 and d2.info["solved"] == 0.0
+
+
+def test_chance_node_has_one_child_per_outcome(tiny):
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=60, exploration=5.0))
+    planner.plan(_start(tiny), np.random.default_rng(2))
+    tree, root = planner.tree, planner.root
+    flip = tiny.decision_index("flip A")
+    j = next(
+        j
+        for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])
+        if tree.c_action[j] == flip
+    )
+    children = []
+    ch = tree.c_child[j]
+    while ch >= 0:
+        children.append(ch)
+        ch = tree.sibling[ch]
+    assert len(children) == 2  # heads and tails, keyed by the resulting state
+    heads, tails = tiny.fact_index["(heads A)"], tiny.fact_index["(tails A)"]
+    assert sorted((bool(tree.facts[c, heads]), bool(tree.facts[c, tails])) for c in children) == [
+        (False, True),
+        (True, False),
+    ]
+    assert all(tree.reward[c] == -1.0 for c in children)
+    assert sum(int(tree.count[c]) for c in children) == tree.c_n[j]
+
+
+def test_tree_is_reused_for_the_actual_outcome(toolbox):
+    sim = make_simulator_for(toolbox)
+    planner = THTSPlanner(toolbox, THTSOptions(rollouts=60))
+    rng = np.random.default_rng(3)
+    bs = sim.reset(1, rng)
+    d = planner.plan(bs, rng)
+    sim.step(bs, np.array([d.action]), rng)
+    d2 = planner.plan(bs, rng)
+    assert d2.info["reused_simulations"] > 0
+    assert planner.tree.n[planner.root] >= 60 + d2.info["reused_simulations"]
+    fresh = THTSPlanner(toolbox, THTSOptions(rollouts=60, reuse=False))
+    fresh.plan(bs, rng)
+    assert fresh.reused == 0 and fresh.tree.n[fresh.root] == 60
+
+
+def test_same_seed_same_episode(toolbox):
+    planner = THTSPlanner(toolbox, THTSOptions(rollouts=30))
+    a = run_episode(toolbox, planner, seed=4)
+    b = run_episode(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=30)), seed=4)
+    assert (a.steps, a.return_, a.success) == (b.steps, b.return_, b.success)
+    assert [r.action for r in a.records] == [r.action for r in b.records]
+    assert [r.decision.visits.tolist() for r in a.records] == [
+        r.decision.visits.tolist() for r in b.records
+    ]
+    c = run_episode(toolbox, planner, seed=5)
+    assert [r.action for r in a.records] != [r.action for r in c.records]
+
+
+def test_heuristic_leaves(tiny):
+    # flipping leads to states the optimist values at 100: it looks best
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=30, depth=0), Optimist())
+    assert planner.wave == 5  # round(sqrt(30)): one heuristic call per wave
+    d = planner.plan(_start(tiny), np.random.default_rng(0))
+    flip = tiny.decision_index("flip A")
+    assert d.action == flip and d.mean[flip] > 9.0
+    # depth 0 without a heuristic: the leaf is worth 0, fix is still best
+    d0 = THTSPlanner(tiny, THTSOptions(rollouts=30, depth=0)).plan(
+        _start(tiny), np.random.default_rng(0)
+    )
+    assert d0.action == tiny.decision_index("fix A")
+
+
+def test_heuristic_initialisation(tiny):
+    planner = THTSPlanner(
+        tiny, THTSOptions(rollouts=4, init="heuristic", init_visits=3, backup="maxuct"), Optimist()
+    )
+    d = planner.plan(_start(tiny), np.random.default_rng(0))
+    tree, root = planner.tree, planner.root
+    init = {
+        int(tree.c_action[j]): (float(tree.c_init[j]), int(tree.c_init_n[j]))
+        for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])
+    }
+    fix, smash, flip = (tiny.decision_index(f"{a} A") for a in ("fix", "smash", "flip"))
+    # Q0 = r + γ V̂(s'): the goal and the dead end end the episode, the coin does not
+    assert init[fix] == (9.0, 3) and init[smash] == (-11.0, 3) and init[flip] == (99.0, 3)
+    assert d.action == flip
+
+
+def test_options_are_validated(tiny):
+    for kw, word in [
+        ({"rollouts": 0}, "rollouts"),
+        ({"time_limit": 0.0}, "time_limit"),
+        ({"backup": "max"}, "backup"),
+        ({"wave": 0}, "wave"),
+        ({"exploration": -1.0}, "exploration"),
+        ({"init_visits": 0}, "init_visits"),
+        ({"depth": -1}, "depth"),
+    ]:
+        with pytest.raises(ValueError, match=word):
+            THTSOptions(**kw)
+    with pytest.raises(ValueError, match="needs a heuristic"):
+        THTSPlanner(tiny, THTSOptions(init="heuristic"))
+    with pytest.raises(ValueError, match="does not apply"):
+        THTSPlanner(tiny, engine="reference")
+
+
+def test_time_limit_budget(toolbox):
+    planner = THTSPlanner(toolbox, THTSOptions(time_limit=0.02, reuse=False))
+    start = _start(toolbox)
+    d = planner.plan(start, np.random.default_rng(0))
+    assert d.rollouts >= 1 and d.visits.sum() == d.rollouts
+    planner.check_time_limit(start)  # 20 ms buys many trials
+    with pytest.raises(ValueError, match="below the cost of one simulation"):
+        THTSPlanner(toolbox, THTSOptions(time_limit=1e-9)).check_time_limit(start)
+
+
+def test_chaining_loop_is_a_chaining_error():
+    loop = ground(
+        load_text(
+            """
+domain loop
+types { item }
+objects { A : item }
+predicates { (on item) (go item) }
+options { wait = on horizon = 5 }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule start { X: item { (go X)! } { (go X) } }
+Rule { X: item { (go X) (on X)! } { (on X) } }
+Rule { X: item { (go X) (on X) } { (on X)! } }
+start { }
+goal { (on A) (go A)! }
+""",
+            "loop.rules",
+        ).domain
+    )
+    planner = THTSPlanner(loop, THTSOptions(rollouts=3))
+    with pytest.raises(ChainingError):
+        planner.plan(_start(loop), np.random.default_rng(0))
+
+
+def test_beats_random_on_toolbox(toolbox):
+    thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 10, seed=2)
+    rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=10, seed=2)
+    assert thts.success_rate >= rnd.success_rate + 0.2
