@@ -173,3 +173,75 @@ def test_chaining_loop_raises() -> None:
     assert "flip" in str(exc.value) or "flop" in str(exc.value)
     with pytest.raises(R.ChainingError):
         R.step(task, state, d, R.RngDraws(np.random.default_rng(0)))
+
+
+# Corners mutation testing found untested (docs/testing.md): outcomes that meet again after
+# chaining, a start shorter than 1, two rules starting one activity in the same round, a
+# running activity deleted, a chain exactly one round longer than max_chaining, and two
+# activities whose ends are exactly EPS apart.
+EDGES = """
+domain edges
+predicates { (go) (x) (y) (lit) (trig) (c1) (c2) (c3) (c4) }
+activities { (tick) (tock) (act) }
+options { max_chaining = 2 }
+DecisionRule meet { { (go) } { (go)! (x) } { (go)! (y) } p=[0.3 0.7] }
+Rule from_x { { (x) } { (x)! (lit) } }
+Rule from_y { { (y) } { (y)! (lit) } }
+DecisionRule half { { (go) } { (go)! (tick)=0.5 } }
+DecisionRule cancel { { (tick) } { (tick)! } }
+DecisionRule both { { (go) } { (go)! (trig) } }
+Rule long { { (trig) } { (trig)! (act)=3.0 } }
+Rule short { { (trig) } { (trig)! (act)=2.0 } }
+DecisionRule chain3 { { (go) } { (go)! (c1) } }
+Rule r1 { { (c1) } { (c1)! (c2) } }
+Rule r2 { { (c2) } { (c2)! (c3) } }
+Rule r3 { { (c3) } { (c3)! (c4) } }
+DecisionRule close { { (go) } { (go)! (tick)=0.000000001 (tock)=0.000000002 } }
+start { (go) }
+goal { (c4) (lit) }
+"""
+
+
+def _only(task: GroundTask, state: R.State, decision: str) -> R.Step:
+    """The decision's one successor (with probability 1), checked against sampling."""
+    d = task.decision_index(decision)
+    dist = successors(task, state, d)
+    assert [p for p, _ in dist] == [pytest.approx(1.0)], dist
+    _check_against_sampling(task, state, d, np.random.default_rng(3), 50)
+    return dist[0][1]
+
+
+def test_outcome_edges_agree_with_sampling_and_by_hand() -> None:
+    task = _task(EDGES)
+    f = task.fact_index
+    start = R.reset(task, R.RngDraws(np.random.default_rng(0)))
+    # both outcomes of `meet` become {lit} after chaining: one successor, probability 1
+    assert _only(task, start, "meet").state.facts == {f["(lit)"]}
+    # a start shorter than 1 keeps its duration
+    ticking = _only(task, start, "half").state
+    assert ticking.timers == ((f["(tick)"], 0.5),)
+    # deleting a running activity deletes its timer
+    cancelled = _only(task, ticking, "cancel").state
+    assert (cancelled.facts, cancelled.timers) == (frozenset(), ())
+    # two rules start `act` in one round: the longer duration wins, whatever the order
+    assert _only(task, start, "both").state.timers == ((f["(act)"], 3.0),)
+    # r1, r2, r3 change the state in 3 rounds: allowed with max_chaining = 2 (rounds 0..2)
+    assert _only(task, start, "chain3").state.facts == {f["(c4)"]}
+    # ends EPS apart are one event: WAIT ends both
+    closing = _only(task, start, "close").state
+    ends = _only(task, closing, "WAIT")
+    assert ends.duration == 1e-9 and ends.state.timers == ()
+    assert ends.state.facts == {
+        f["(tick)"],
+        f["(tock)"],
+        f["(Terminate tick)"],
+        f["(Terminate tock)"],
+    }
+
+
+def test_chaining_error_names_the_limit() -> None:
+    task = _task(EDGES.replace("max_chaining = 2", "max_chaining = 1"))
+    start = R.reset(task, R.RngDraws(np.random.default_rng(0)))
+    with pytest.raises(R.ChainingError) as exc:
+        successors(task, start, task.decision_index("chain3"))
+    assert exc.value.rounds == 1 and "after 1 rounds" in str(exc.value)
