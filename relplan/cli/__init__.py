@@ -24,6 +24,7 @@ COMMANDS = [
     "import_rai",
     "solve",
     "export_pddl",
+    "lsp",
 ]
 
 for _name in COMMANDS:

@@ -8,35 +8,9 @@ import typer
 
 from relplan.atomic import atomic_write_text
 from relplan.cli.app import app, err, out
-from relplan.lang.ast import structure
-from relplan.lang.diagnostics import Diagnostic, RulesError, error, render
-from relplan.lang.format import comments_of, format_text
+from relplan.lang.diagnostics import Diagnostic, RulesError, render
+from relplan.lang.format import formatted
 from relplan.lang.load import read_source
-from relplan.lang.parse import parse_rules_file
-
-
-def formatted(text: str, display: str) -> str:
-    """The canonical text, verified to mean the same and to keep every comment.
-
-    Raises :class:`RulesError` for a file that does not parse, or (RP005) if the
-    formatter would change the file's meaning -- a bug that must never cost a user data.
-    """
-    new = format_text(text, display)
-    same_ast = structure(parse_rules_file(new, display)) == structure(
-        parse_rules_file(text, display)
-    )
-    if not same_ast or comments_of(new) != comments_of(text):
-        what = "its meaning" if not same_ast else "its comments"
-        raise RulesError(
-            [
-                error(
-                    "RP005",
-                    f"formatting would change {what}; the file was left as it is",
-                    hint="this is a bug in relplan fmt: please report it with the file",
-                )
-            ]
-        )
-    return new
 
 
 def _report(diags: list[Diagnostic], display: str, source: str | None) -> None:

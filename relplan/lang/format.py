@@ -24,6 +24,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 from relplan.lang import ast as A
+from relplan.lang.diagnostics import RulesError, error
 from relplan.lang.parse import parse_rules_file
 
 INDENT = 2
@@ -449,4 +450,28 @@ def format_text(text: str, file: str = "<string>", width: int = WIDTH) -> str:
     return format_file(parse_rules_file(text, file), text, width)
 
 
-__all__ = ["Comment", "comments_of", "format_file", "format_text", "scan"]
+def formatted(text: str, display: str) -> str:
+    """The canonical text, verified to mean the same and to keep every comment.
+
+    Raises :class:`RulesError` for a file that does not parse, or (RP005) if the
+    formatter would change the file's meaning -- a bug that must never cost a user data.
+    """
+    new = format_text(text, display)
+    same_ast = A.structure(parse_rules_file(new, display)) == A.structure(
+        parse_rules_file(text, display)
+    )
+    if not same_ast or comments_of(new) != comments_of(text):
+        what = "its meaning" if not same_ast else "its comments"
+        raise RulesError(
+            [
+                error(
+                    "RP005",
+                    f"formatting would change {what}; the file was left as it is",
+                    hint="this is a bug in relplan fmt: please report it with the file",
+                )
+            ]
+        )
+    return new
+
+
+__all__ = ["Comment", "comments_of", "format_file", "format_text", "formatted", "scan"]

@@ -8,6 +8,7 @@ public API that raises :class:`RulesError` instead.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -83,11 +84,13 @@ def read_source(
 
 
 class _Loader:
-    def __init__(self) -> None:
+    def __init__(self, overlay: Mapping[Path, str] | None = None) -> None:
         self.diagnostics: list[Diagnostic] = []
         self.sources: dict[str, str] = {}
         self.files: list[A.RulesFile] = []
         self.seen: set[Path] = set()
+        # Texts that replace files on disk (an editor's unsaved buffers), by resolved path.
+        self.overlay: Mapping[Path, str] = overlay or {}
 
     def load(self, text: str, display: str, path: Path | None, stack: tuple[Path, ...]) -> None:
         self.sources[display] = text
@@ -126,6 +129,9 @@ class _Loader:
             return
         if target in self.seen:
             return  # a diamond include: the file is already part of the domain
+        if target in self.overlay:
+            self.load(self.overlay[target], shown, target, (*stack, target))
+            return
         if not target.exists():
             self.diagnostics.append(
                 error(
@@ -246,9 +252,17 @@ def load_file(path: str | Path) -> LoadResult:
     return _finish(loader, p.stem)
 
 
-def load_text(text: str, name: str = "<string>", base_dir: str | Path | None = None) -> LoadResult:
-    """Like :func:`load_file` for text in memory; includes resolve against ``base_dir``."""
-    loader = _Loader()
+def load_text(
+    text: str,
+    name: str = "<string>",
+    base_dir: str | Path | None = None,
+    overlay: Mapping[Path, str] | None = None,
+) -> LoadResult:
+    """Like :func:`load_file` for text in memory; includes resolve against ``base_dir``.
+
+    ``overlay`` maps resolved file paths to texts read instead of those files (an
+    editor's unsaved buffers of included files)."""
+    loader = _Loader(overlay)
     fake = (Path(base_dir) if base_dir is not None else Path.cwd()).resolve() / "__text__.rules"
     loader.load(text, name, fake, (fake,))
     loader.seen.discard(fake)

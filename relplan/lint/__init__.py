@@ -9,6 +9,7 @@ are warnings with codes ``RP4xx`` (docs/diagnostics.md). Some need the grounded 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 from relplan.lang import ast as A
@@ -36,9 +37,14 @@ def lint_file(path: str | Path) -> LoadResult:
     return with_lints(load_file(path))
 
 
-def lint_text(text: str, name: str = "<string>", base_dir: str | Path | None = None) -> LoadResult:
+def lint_text(
+    text: str,
+    name: str = "<string>",
+    base_dir: str | Path | None = None,
+    overlay: Mapping[Path, str] | None = None,
+) -> LoadResult:
     """:func:`relplan.lang.load_text` plus the lints."""
-    return with_lints(load_text(text, name, base_dir))
+    return with_lints(load_text(text, name, base_dir, overlay))
 
 
 __all__ = ["lint_domain", "lint_file", "lint_text", "with_lints"]

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-import relplan.cli.fmt as fmt_module
+import relplan.lang.format as format_module
 from relplan.cli import app
 from relplan.lang.format import comments_of
 
@@ -111,7 +111,8 @@ def test_refuses_to_write_when_meaning_would_change(tmp_path: Path, monkeypatch)
     """The safety net: a formatter bug must never change a user's file (RP005)."""
     f = tmp_path / "u.rules"
     f.write_text(UGLY)
-    monkeypatch.setattr(fmt_module, "format_text", lambda text, name: "domain other\n")
+    # `relplan fmt` formats through relplan.lang.format.formatted (shared with relplan lsp).
+    monkeypatch.setattr(format_module, "format_text", lambda text, name: "domain other\n")
     result = _run(str(f))
     assert result.exit_code == 1 and "error RP005" in result.stderr
     assert f.read_text() == UGLY

@@ -1,0 +1,5 @@
+"""The language server for `.rules` files (`relplan lsp`; needs the `lsp` extra).
+
+:mod:`relplan.lsp.index` (declarations and uses) and :mod:`relplan.lsp.explain` (a code's
+documentation) are plain Python; :mod:`relplan.lsp.server` is the pygls server.
+"""
