@@ -1,0 +1,54 @@
+"""A scripted Neovim session with editors/nvim/relplan.lua (the set-up docs/editor.md
+gives): the server starts, an arity mistake shows as a diagnostic, hover and go to
+definition answer. Skipped where Neovim is not installed (`apt-get install neovim`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from lspclient import server_command
+
+ROOT = Path(__file__).resolve().parents[1]
+NVIM = shutil.which("nvim")
+
+
+@pytest.mark.skipif(NVIM is None, reason="Neovim is not installed")
+def test_neovim_shows_the_diagnostic_and_answers_hover(tmp_path: Path) -> None:
+    text = (ROOT / "domains" / "toolbox.rules").read_text()
+    bad = text.replace(
+        "{ (graspingscrew X)! (free X) (busy X)! }", "{ (graspingscrew X)! (free X X) (busy X)! }"
+    )
+    f = tmp_path / "toolbox.rules"
+    f.write_text(bad)
+    at = bad.index("(hasscrew X) (held Y)") + 2
+    line = bad.count("\n", 0, at)
+    col = at - (bad.rfind("\n", 0, at) + 1)
+    out = tmp_path / "out.json"
+    cmd = "{" + ", ".join(json.dumps(c) for c in server_command()) + "}"
+    assert NVIM is not None
+    proc = subprocess.run(
+        [NVIM, "--headless", "-u", str(ROOT / "editors" / "nvim" / "relplan.lua")]
+        + ["--cmd", f"lua vim.g.relplan_cmd = {cmd}", str(f)]
+        + ["-c", f"luafile {ROOT / 'editors' / 'nvim' / 'check.lua'}"],
+        env={**os.environ, "RELPLAN_NVIM_OUT": str(out), "RELPLAN_NVIM_HOVER": f"{line}:{col}"},
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=tmp_path,
+    )
+    assert out.exists(), (proc.stdout, proc.stderr)
+    seen = json.loads(out.read_text())
+    assert seen["waited"], seen
+    (d,) = [d for d in seen["diagnostics"] if d["code"] == "RP105"]
+    at = bad.index("(free X X)")
+    assert d["line"] == bad.count("\n", 0, at)
+    assert d["col"] == at - (bad.rfind("\n", 0, at) + 1)
+    assert "predicate (hasscrew agent)" in seen["hover"]
+    assert seen["definition"]["uri"] == f.resolve().as_uri()
+    decl = bad.index("(hasscrew agent)") + 1
+    assert seen["definition"]["range"]["start"]["line"] == bad.count("\n", 0, decl)
