@@ -285,3 +285,38 @@ def test_a_thousand_random_edits_never_crash_the_server() -> None:
         assert "Traceback" not in ed.stderr and "failed" not in ed.stderr, ed.stderr[-2000:]
 
     run(go())
+
+
+def test_a_long_check_does_not_block_hover(tmp_path: Path) -> None:
+    """A toolbox with 83 arms and 43 parts takes seconds to ground for the lints; while it
+    is being checked, hover in another document answers at once."""
+    text = TOOLBOX.read_text()
+    agents = ", ".join(f"B{i}" for i in range(80))
+    parts = ", ".join(f"P{i}" for i in range(40))
+    big = text.replace(
+        "  A1, A2, A3 : agent\n", f"  A1, A2, A3 : agent\n  {agents} : agent\n  {parts} : object\n"
+    )
+    big_path = tmp_path / "big.rules"
+
+    async def go() -> None:
+        ed = Editor()
+        await ed.start(ROOT)
+        small = ed.open(TOOLBOX, text)
+        await ed.diagnostics_for(small, 1)
+        heavy = ed.open(big_path, big)
+        await asyncio.sleep(0.3)  # past the debounce: the big check is running
+        t0 = time.perf_counter()
+        hover = await ed.client.text_document_hover_async(
+            T.HoverParams(T.TextDocumentIdentifier(small), _position(text, "(hasscrew X) (held", 2))
+        )
+        waited = time.perf_counter() - t0
+        assert "predicate (hasscrew agent)" in hover.contents.value
+        assert heavy not in ed.diagnostics, (
+            "hover waited for the big check (or the check is too quick to tell)"
+        )
+        diags = await ed.diagnostics_for(heavy, 1, timeout=300)
+        assert diags == []
+        assert waited < 1.0, waited
+        await ed.stop()
+
+    run(go())
