@@ -60,8 +60,9 @@ class Editor:
     async def stop(self) -> None:
         await asyncio.wait_for(self.client.shutdown_async(None), 10)
         self.client.exit(None)
-        await asyncio.wait_for(self.client.stop(), 10)
-        await asyncio.wait_for(self._drain, 10)
+        await asyncio.wait_for(self.client.stop(), 30)
+        await asyncio.wait_for(self._drain, 30)
+        assert self.returncode == 0, self.stderr[-2000:]
 
     @property
     def returncode(self) -> int | None:

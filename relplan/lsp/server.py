@@ -12,6 +12,8 @@ from __future__ import annotations
 import asyncio
 import functools
 import logging
+import os
+import sys
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -74,6 +76,7 @@ class RulesServer(LanguageServer):
         self.docs: dict[str, _Doc] = {}
         self.checker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="relplan-check")
         self.debounce = DEBOUNCE_S
+        self.shut_down = False  # the client sent `shutdown`
 
     # -- documents ------------------------------------------------------------------
     def text(self, uri: str) -> str:
@@ -398,6 +401,10 @@ def _item_symbols(rf: A.RulesFile, index: Index) -> list[T.DocumentSymbol]:
 def build_server() -> RulesServer:
     server = RulesServer()
 
+    @server.feature(T.SHUTDOWN)
+    def shutdown(ls: RulesServer, params: None) -> None:
+        ls.shut_down = True
+
     @server.feature(T.TEXT_DOCUMENT_DID_OPEN)
     @_safe()
     def did_open(ls: RulesServer, params: T.DidOpenTextDocumentParams) -> None:
@@ -579,6 +586,17 @@ def complete(index: Index | None, before: str, line: int) -> list[T.CompletionIt
 
 
 def serve() -> None:
-    """Serve over stdin/stdout until the client exits."""
+    """Serve over stdin/stdout until the client exits.
+
+    Leaves at once when the client says exit, even with checks running or queued (their
+    results are of no use any more; joining the worker thread would keep the editor
+    waiting)."""
     logging.basicConfig(level=logging.WARNING)
-    build_server().start_io()
+    server = build_server()
+    server.start_io()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # pygls closes stdout on exit
+            pass
+    os._exit(0 if server.shut_down else 1)  # as LSP asks: 1 for an exit without shutdown

@@ -15,8 +15,9 @@ DOMAINS = ROOT / "domains"
 TOOLBOX = DOMAINS / "toolbox.rules"
 
 
-def run(coro):
-    return asyncio.run(asyncio.wait_for(coro, 120))
+def run(coro, timeout: float = 300):
+    """Run a test's client; the bound is generous for a loaded machine."""
+    return asyncio.run(asyncio.wait_for(coro, timeout))
 
 
 def _position(text: str, needle: str, offset: int = 0) -> T.Position:
@@ -284,7 +285,7 @@ def test_a_thousand_random_edits_never_crash_the_server() -> None:
         await ed.stop()
         assert "Traceback" not in ed.stderr and "failed" not in ed.stderr, ed.stderr[-2000:]
 
-    run(go())
+    run(go(), timeout=900)
 
 
 def test_a_long_check_does_not_block_hover(tmp_path: Path) -> None:
