@@ -26,12 +26,15 @@ from pygls.uris import from_fs_path, to_fs_path
 
 from relplan import __version__
 from relplan.lang import ast as A
-from relplan.lang.diagnostics import Diagnostic, RulesError
+from relplan.lang.diagnostics import RulesError
 from relplan.lang.format import formatted
-from relplan.lang.parse import parse_rules_file
-from relplan.lint import lint_text
+from relplan.lsp.complete import complete
+from relplan.lsp.diagnostics import check_text
 from relplan.lsp.explain import CODE, explain
-from relplan.lsp.index import KEYWORDS, LITERAL_WORDS, Index, Location, Symbol
+from relplan.lsp.hover import symbol_markdown
+from relplan.lsp.index import Index, Location
+from relplan.lsp.outline import outline
+from relplan.lsp.positions import contains, lsp_range
 
 log = logging.getLogger("relplan.lsp")
 DEBOUNCE_S = 0.15
@@ -172,232 +175,6 @@ class RulesServer(LanguageServer):
 # -- diagnostics ------------------------------------------------------------------------
 
 
-def check_text(
-    text: str, path: Path, overlay: dict[Path, str]
-) -> tuple[list[T.Diagnostic], frozenset[Path]]:
-    """The checker's and the lints' diagnostics of a document, as LSP diagnostics, and
-    the files it includes (recursively).
-
-    A problem in an included file is shown on the document's `include` line."""
-    result = lint_text(text, str(path), base_dir=path.parent, overlay=overlay)
-    includes = frozenset(Path(f).resolve() for f in result.sources if not f.startswith("<")) - {
-        path
-    }
-    lines = text.split("\n")
-    include_lines = _include_lines(text, path)
-    out: list[T.Diagnostic] = []
-    for d in result.diagnostics:
-        file = Path(d.span.file).resolve() if not d.span.file.startswith("<") else path
-        if file == path:
-            out.append(lsp_diagnostic(d, lines))
-            continue
-        line = include_lines.get(file) or next(iter(include_lines.values()), 1)
-        src = lines[line - 1] if 0 < line <= len(lines) else ""
-        where = f"{d.span.file}:{d.span.line}:{d.span.column}"
-        out.append(
-            T.Diagnostic(
-                range=T.Range(T.Position(line - 1, 0), T.Position(line - 1, len(src))),
-                severity=_severity(d),
-                code=d.code,
-                source="relplan",
-                message=f"in {where}: {d.message}" + (f"\nhint: {d.hint}" if d.hint else ""),
-            )
-        )
-    return out, includes
-
-
-def _include_lines(text: str, path: Path) -> dict[Path, int]:
-    try:
-        rf = parse_rules_file(text, str(path))
-    except RulesError:
-        return {}
-    return {
-        (path.parent / i.path).resolve(): i.span.line for i in rf.items if isinstance(i, A.Include)
-    }
-
-
-def _severity(d: Diagnostic) -> T.DiagnosticSeverity:
-    return T.DiagnosticSeverity.Error if d.is_error else T.DiagnosticSeverity.Warning
-
-
-def lsp_diagnostic(d: Diagnostic, lines: list[str]) -> T.Diagnostic:
-    s = d.span
-    line = max(s.line, 1) - 1
-    col = max(s.column, 1) - 1
-    if s.end_line == s.line and s.end_column > s.column:
-        end = T.Position(line, s.end_column - 1)
-    else:
-        # No end, or several lines (a whole rule): mark the rest of the first line.
-        text = lines[line] if line < len(lines) else ""
-        end = T.Position(line, max(len(text), col + 1))
-    return T.Diagnostic(
-        range=T.Range(T.Position(line, col), end),
-        severity=_severity(d),
-        code=d.code,
-        source="relplan",
-        message=d.message + (f"\nhint: {d.hint}" if d.hint else ""),
-    )
-
-
-# -- conversions ------------------------------------------------------------------------
-
-
-def _range(loc: Location) -> T.Range:
-    return T.Range(
-        T.Position(loc.line - 1, loc.column - 1), T.Position(loc.end_line - 1, loc.end_column - 1)
-    )
-
-
-def _in(pos: T.Position, r: T.Range) -> bool:
-    return (
-        (r.start.line, r.start.character)
-        <= (pos.line, pos.character)
-        <= (
-            r.end.line,
-            r.end.character,
-        )
-    )
-
-
-def _symbol_markdown(sym: Symbol, index: Index) -> str:
-    parts = [f"```rules\n{sym.detail}\n```"]
-    if sym.doc:
-        parts.append(sym.doc)
-    if sym.kind == "rule":
-        text = index.texts.get(sym.whole.path, "").split("\n")
-        body = "\n".join(text[sym.whole.line - 1 : sym.whole.end_line])
-        parts = [f"```rules\n{body}\n```"]
-    if sym.kind == "object":
-        typ = sym.detail.split(":")[-1].strip()
-        chain = _type_chain(index, typ)
-        if len(chain) > 1:
-            parts.append("type " + " < ".join(chain))
-    where = sym.where.path.name
-    parts.append(f"declared in `{where}` line {sym.where.line}")
-    return "\n\n".join(parts)
-
-
-def _type_chain(index: Index, typ: str) -> list[str]:
-    chain = [typ]
-    while chain[-1] != A.ROOT_TYPE and len(chain) < 64:
-        syms = [s for s in index.symbols.get(chain[-1], []) if s.kind == "type"]
-        if not syms:
-            chain.append(A.ROOT_TYPE)
-            break
-        parent = syms[0].detail.split(":")[-1].strip()
-        if parent in chain:
-            break
-        chain.append(parent)
-    return chain
-
-
-_SYMBOL_KIND = {
-    "type": T.SymbolKind.Class,
-    "object": T.SymbolKind.Constant,
-    "predicate": T.SymbolKind.Function,
-    "activity": T.SymbolKind.Event,
-    "rule": T.SymbolKind.Method,
-}
-_COMPLETION_KIND = {
-    "type": T.CompletionItemKind.Class,
-    "object": T.CompletionItemKind.Constant,
-    "predicate": T.CompletionItemKind.Function,
-    "activity": T.CompletionItemKind.Event,
-    "rule": T.CompletionItemKind.Method,
-}
-
-
-def _item_symbols(rf: A.RulesFile, index: Index) -> list[T.DocumentSymbol]:
-    """The outline of one file: its blocks, with the declarations inside."""
-    out: list[T.DocumentSymbol] = []
-    mine = {
-        (s.where.line, s.where.column): s
-        for syms in index.symbols.values()
-        for s in syms
-        if s.where.path == index.path
-    }
-
-    def rng(span: A.Span) -> T.Range:
-        line, col = max(span.line, 1) - 1, max(span.column, 1) - 1
-        end_line = max(span.end_line, span.line, 1) - 1
-        end_col = max(span.end_column - 1, 0) if span.end_line else col + 1
-        if (end_line, end_col) < (line, col):
-            end_line, end_col = line, col
-        return T.Range(T.Position(line, col), T.Position(end_line, end_col))
-
-    def leaf(sym: Symbol, kind: T.SymbolKind) -> T.DocumentSymbol:
-        whole = _range(sym.whole)
-        sel = _range(sym.where)
-        if not (_in(sel.start, whole) and _in(sel.end, whole)):
-            whole = sel
-        return T.DocumentSymbol(
-            name=sym.name, kind=kind, range=whole, selection_range=sel, detail=sym.detail
-        )
-
-    def children_of(span: A.Span) -> list[T.DocumentSymbol]:
-        return [
-            leaf(s, _SYMBOL_KIND[s.kind])
-            for (line, _), s in sorted(mine.items())
-            if span.line <= line <= span.end_line and s.kind != "rule"
-        ]
-
-    for item in rf.items:
-        r = rng(item.span)
-        sel = T.Range(r.start, r.start)
-        match item:
-            case A.DomainName() | A.ProblemName():
-                out.append(
-                    T.DocumentSymbol(
-                        name=f"{item.kind} {item.name}",
-                        kind=T.SymbolKind.Namespace,
-                        range=r,
-                        selection_range=sel,
-                    )
-                )
-            case A.Include():
-                out.append(
-                    T.DocumentSymbol(
-                        name=f'include "{item.path}"',
-                        kind=T.SymbolKind.File,
-                        range=r,
-                        selection_range=sel,
-                    )
-                )
-            case A.TypesBlock() | A.ObjectsBlock() | A.PredicatesBlock():
-                out.append(
-                    T.DocumentSymbol(
-                        name=item.kind,
-                        kind=T.SymbolKind.Namespace,
-                        range=r,
-                        selection_range=sel,
-                        children=children_of(item.span),
-                    )
-                )
-            case A.RuleItem():
-                rule = item.rule
-                name = rule.name or f"Rule at line {rule.span.line}"
-                kind = "DecisionRule" if rule.kind == "decision" else "Rule"
-                out.append(
-                    T.DocumentSymbol(
-                        name=name,
-                        kind=T.SymbolKind.Method,
-                        range=r,
-                        selection_range=sel,
-                        detail=kind,
-                    )
-                )
-            case _:
-                out.append(
-                    T.DocumentSymbol(
-                        name=item.kind, kind=T.SymbolKind.Struct, range=r, selection_range=sel
-                    )
-                )
-    return out
-
-
-# -- the server -------------------------------------------------------------------------
-
-
 def build_server() -> RulesServer:
     server = RulesServer()
 
@@ -442,17 +219,17 @@ def build_server() -> RulesServer:
                 if isinstance(decl, A.Variable):
                     parts.append(f"```rules\n{name}: {decl.type or A.ROOT_TYPE}\n```\n\nvariable")
                 else:
-                    parts.append(_symbol_markdown(decl, index))
+                    parts.append(symbol_markdown(decl, index))
             elif hit is not None and CODE.fullmatch(hit[0]):
                 parts.append(explain(hit[0]) or "")
         doc = ls.docs.get(uri)
         for d in doc.diagnostics if doc is not None else ():
-            if _in(pos, d.range) and isinstance(d.code, str):
+            if contains(pos, d.range) and isinstance(d.code, str):
                 parts.append(explain(d.code) or f"**{d.code}**")
         parts = [p for p in parts if p]
         if not parts:
             return None
-        rng = _range(hit[1]) if hit is not None else None
+        rng = lsp_range(hit[1]) if hit is not None else None
         return T.Hover(
             contents=T.MarkupContent(kind=T.MarkupKind.Markdown, value="\n\n---\n\n".join(parts)),
             range=rng,
@@ -472,9 +249,9 @@ def build_server() -> RulesServer:
         if isinstance(decl, A.Variable):
             s = decl.span
             loc = Location(index.path, s.line, s.column, s.line, s.column + len(name))
-            return [T.Location(uri=params.text_document.uri, range=_range(loc))]
+            return [T.Location(uri=params.text_document.uri, range=lsp_range(loc))]
         return [
-            T.Location(uri=ls.uri_of(s.where.path), range=_range(s.where))
+            T.Location(uri=ls.uri_of(s.where.path), range=lsp_range(s.where))
             for s in index.symbols[name]
         ]
 
@@ -496,7 +273,7 @@ def build_server() -> RulesServer:
                 (loc.path, loc.line, loc.column) in decls
             ):
                 continue
-            out.append(T.Location(uri=ls.uri_of(loc.path), range=_range(loc)))
+            out.append(T.Location(uri=ls.uri_of(loc.path), range=lsp_range(loc)))
         return out
 
     @server.feature(T.TEXT_DOCUMENT_COMPLETION, T.CompletionOptions(trigger_characters=["(", " "]))
@@ -516,7 +293,7 @@ def build_server() -> RulesServer:
         index = ls.index(params.text_document.uri)
         if index is None:
             return None
-        return _item_symbols(index.files[index.path], index)
+        return outline(index.files[index.path], index)
 
     @server.feature(T.TEXT_DOCUMENT_FORMATTING)
     @_safe()
@@ -540,49 +317,6 @@ def format_source(text: str) -> str | None:
         return formatted(text, "<string>")
     except RulesError:
         return None
-
-
-def complete(index: Index | None, before: str, line: int) -> list[T.CompletionItem]:
-    """What can be typed at the end of ``before`` (the line up to the cursor)."""
-    import re
-
-    m = re.search(r"\(\s*(Terminate\s+)?([A-Za-z_][A-Za-z0-9_\-]*\s+)*([A-Za-z0-9_\-]*)$", before)
-    items: list[T.CompletionItem] = []
-
-    def add(label: str, kind: T.CompletionItemKind, detail: str = "") -> None:
-        items.append(T.CompletionItem(label=label, kind=kind, detail=detail or None))
-
-    syms = index.names() if index is not None else []
-    if m is not None:
-        head = before[m.start() :].lstrip("(").split()
-        typed_last = not before.endswith((" ", "("))
-        n_words = len(head) - (1 if typed_last else 0)
-        if m.group(1) and n_words == 1:  # `(Terminate |`
-            for s in syms:
-                if s.kind == "activity":
-                    add(s.name, _COMPLETION_KIND[s.kind], s.detail)
-        elif n_words == 0:  # `(|`: a predicate or activity name
-            for s in syms:
-                if s.kind in ("predicate", "activity"):
-                    add(s.name, _COMPLETION_KIND[s.kind], s.detail)
-            add(A.TERMINATE, T.CompletionItemKind.Keyword)
-        else:  # an argument: the rule's variables, the objects, ANY
-            if index is not None:
-                rule = index.rule_at(index.path, line)
-                for v in rule.variables if rule is not None else ():
-                    add(v.name, T.CompletionItemKind.Variable, f"{v.name}: {v.type or 'thing'}")
-            for s in syms:
-                if s.kind == "object":
-                    add(s.name, _COMPLETION_KIND[s.kind], s.detail)
-            add(A.WILDCARD, T.CompletionItemKind.Keyword)
-        return items
-    for k in KEYWORDS:
-        add(k, T.CompletionItemKind.Keyword)
-    for w in LITERAL_WORDS:
-        add(w, T.CompletionItemKind.Keyword)
-    for s in syms:
-        add(s.name, _COMPLETION_KIND[s.kind], s.detail)
-    return items
 
 
 def serve() -> None:
