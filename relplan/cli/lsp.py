@@ -13,7 +13,7 @@ def lsp(
         True, "--stdio", help="Talk LSP over stdin/stdout (the only transport; editors pass it)."
     ),
 ) -> None:
-    """Run the language server (diagnostics, hover, definitions, completion, formatting)."""
+    """Run the language server for .rules files over stdio (extra lsp)."""
     try:
         from relplan.lsp.server import serve
     except ImportError as exc:

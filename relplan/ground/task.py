@@ -16,6 +16,9 @@ if TYPE_CHECKING:
 
 WAIT_NAME = "WAIT"
 
+# The grounder refuses a task with more rule instances than this (``--max-groundings``).
+DEFAULT_MAX_GROUNDINGS = 10**7
+
 
 @dataclass(frozen=True)
 class Effect:
