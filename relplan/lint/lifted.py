@@ -1,4 +1,4 @@
-"""Lints on the rules as written (no grounding): RP401, RP405, RP406."""
+"""Lints on the rules as written (no grounding): RP401, RP405, RP406, RP407."""
 
 from __future__ import annotations
 
@@ -44,6 +44,26 @@ def kept_triggers(domain: A.Domain) -> Iterator[Diagnostic]:
                     "its effects",
                     out.span if out.span.line else rule.span,
                     f"delete the trigger in this outcome: add `{_deleted(trig)}`",
+                )
+
+
+def kept_activities(domain: A.Domain) -> Iterator[Diagnostic]:
+    """RP407: a world rule reacting to `(Terminate act ...)` whose outcome keeps the
+    activity fact `(act ...)`: the activity never ends, it only stops its timer."""
+    for rule in domain.world_rules:
+        for trig in (p for p in rule.preconditions if p.terminate and not p.negated):
+            act = A.Literal(predicate=trig.predicate, args=trig.args)
+            n = len(rule.outcomes)
+            for i, out in enumerate(rule.outcomes):
+                if _deletes(out, act):
+                    continue
+                yield warning(
+                    "RP407",
+                    f"{_owner(rule)} reacts to the end of `{trig.predicate}` but keeps the "
+                    f"activity fact {act} in {_ordinal(i, n)}: the activity stays on after "
+                    "its time is up (a precondition `!` on it never holds again)",
+                    out.span if out.span.line else rule.span,
+                    f"end the activity in this outcome: add `{act}!`",
                 )
 
 
@@ -104,4 +124,9 @@ def duplicate_outcomes(domain: A.Domain) -> Iterator[Diagnostic]:
 
 
 def lifted_lints(domain: A.Domain) -> list[Diagnostic]:
-    return [*kept_triggers(domain), *idle_decisions(domain), *duplicate_outcomes(domain)]
+    return [
+        *kept_triggers(domain),
+        *kept_activities(domain),
+        *idle_decisions(domain),
+        *duplicate_outcomes(domain),
+    ]

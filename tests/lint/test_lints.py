@@ -14,7 +14,7 @@ from relplan.cli import app
 from relplan.lint import lint_file, lint_text
 
 ROOT = Path(__file__).resolve().parents[2]
-LINT_CODES = ("RP401", "RP402", "RP403", "RP404", "RP405", "RP406")
+LINT_CODES = ("RP401", "RP402", "RP403", "RP404", "RP405", "RP406", "RP407")
 
 BASE = """\
 domain kit
@@ -96,6 +96,13 @@ CASES = {
         (
             "Rule {",
             "DecisionRule look {\n  X: agent\n  { (free X) }\n@@  { (free X) }\n}\nRule {",
+        )
+    ),
+    # The Terminate rule forgets to end the activity: (taking X Y) stays.
+    "RP407": _edit(
+        (
+            "  { (Terminate taking X Y)! (taking X Y)! (has X Y) (free X) }",
+            "@@  { (Terminate taking X Y)! (has X Y) (free X) }",
         )
     ),
     # Two identical outcome sets, in another order.
