@@ -10,6 +10,9 @@ from pathlib import Path
 from lspclient import Editor
 from lsprotocol import types as T
 
+from relplan.lang.diagnostics import RulesError
+from relplan.lang.format import formatted
+
 ROOT = Path(__file__).resolve().parents[2]
 DOMAINS = ROOT / "domains"
 TOOLBOX = DOMAINS / "toolbox.rules"
@@ -251,6 +254,24 @@ def _mutate(rng: random.Random, text: str) -> str:
             return text[:i] + text[j:i:-1] + text[j:]
 
 
+def _type_somewhere(rng: random.Random, ed: Editor, uri: str, texts: dict, f: Path) -> int:
+    """An incremental didChange: insert a token or delete a few characters at a random
+    (line, character); the same change is applied to our copy of the text."""
+    text = texts[f]
+    lines = text.split("\n")
+    line = rng.randrange(len(lines))
+    col = rng.randrange(len(lines[line]) + 1)
+    start = sum(len(x) + 1 for x in lines[:line]) + col
+    if rng.random() < 0.5:
+        end, new = start, rng.choice(["(", ")", " ", "X", "free", "}", "{", "\n", "!", "# "])
+    else:
+        end, new = min(len(text), start + rng.randrange(1, 6)), ""
+    end_line = text.count("\n", 0, end)
+    end_col = end - (text.rfind("\n", 0, end) + 1)
+    texts[f] = text[:start] + new + text[end:]
+    return ed.edit(uri, (line, col), (end_line, end_col), new)
+
+
 def test_a_thousand_random_edits_never_crash_the_server() -> None:
     rng = random.Random(17)
     files = sorted(DOMAINS.rglob("*.rules"))
@@ -265,8 +286,11 @@ def test_a_thousand_random_edits_never_crash_the_server() -> None:
             texts[f] = f.read_text()
         for n in range(1000):
             f = rng.choice(files)
-            texts[f] = _mutate(rng, texts[f]) if rng.random() < 0.9 else f.read_text()
-            version = ed.replace(uris[f], texts[f])
+            if rng.random() < 0.5:  # typing: a small incremental change at a random place
+                version = _type_somewhere(rng, ed, uris[f], texts, f)
+            else:
+                texts[f] = _mutate(rng, texts[f]) if rng.random() < 0.9 else f.read_text()
+                version = ed.replace(uris[f], texts[f])
             if n % 25 == 0:  # a pause in typing: the broken text is checked
                 await ed.diagnostics_for(uris[f], version, timeout=60)
             if n % 50 == 0:  # ask as an editor would, on whatever state the text is in
@@ -278,6 +302,21 @@ def test_a_thousand_random_edits_never_crash_the_server() -> None:
                 await ed.client.text_document_completion_async(T.CompletionParams(doc, pos))
                 await ed.client.text_document_definition_async(T.DefinitionParams(doc, pos))
                 await ed.client.text_document_document_symbol_async(T.DocumentSymbolParams(doc))
+        # The server's text is ours after all the incremental changes: its formatting
+        # of each document is the formatter's of our copy.
+        for f in files[:4]:
+            edits = await ed.client.text_document_formatting_async(
+                T.DocumentFormattingParams(
+                    T.TextDocumentIdentifier(uris[f]), T.FormattingOptions(2, True)
+                )
+            )
+            try:
+                expected = formatted(texts[f], "<string>")
+            except RulesError:
+                assert edits is None
+            else:
+                got = edits[0].new_text if edits else texts[f]
+                assert got == expected
         # Still alive and still right: restore one file and get its clean diagnostics.
         version = ed.replace(uris[TOOLBOX], TOOLBOX.read_text())
         assert await ed.diagnostics_for(uris[TOOLBOX], version, timeout=60) == []
