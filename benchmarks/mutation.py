@@ -11,6 +11,7 @@ a temporary copy of this checkout (tracked and untracked files, ignored ones asi
 a `[tool.mutmut]` section for the target appended to the copy's pyproject.toml; the
 checkout itself is never touched. Prints, per target, the mutants killed / survived /
 timed out / without a test, the kill rate, and the diff of every survivor
+(`--timeout S` stops a target after S seconds and reports the mutants checked so far)
 (`--results DIR` also writes them as DIR/TARGET.json). docs/testing.md lists the
 survivors of the last full run and what became of each.
 """
@@ -21,6 +22,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -95,7 +97,7 @@ TARGETS = {
         Target(
             "ridge",
             "relplan/learn/ridge.py",
-            ("tests/learn/test_ridge.py",),
+            ("tests/learn/test_ridge.py", "tests/learn/test_ridge_edges.py"),
             _in(
                 "relplan.learn.ridge",
                 "RidgePath.__init__",
@@ -155,7 +157,9 @@ def parse_results(text: str) -> dict[str, str]:
     return fates
 
 
-def run_target(t: Target, max_children: int, results: Path | None) -> dict:
+def run_target(
+    t: Target, max_children: int, results: Path | None, timeout: float | None = None
+) -> dict:
     work = Path(tempfile.mkdtemp(prefix=f"relplan-mutation-{t.name}-"))
     try:
         copy_checkout(work)
@@ -163,13 +167,23 @@ def run_target(t: Target, max_children: int, results: Path | None) -> dict:
             f.write(mutmut_section(t))
         env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
         start = time.perf_counter()
-        run = subprocess.run(
+        # its own process group, so that a timeout stops mutmut's forked workers too
+        proc = subprocess.Popen(
             ["mutmut", "run", "--max-children", str(max_children), *t.functions],
             cwd=work,
             env=env,
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
+            start_new_session=True,
         )
+        partial = False
+        try:
+            stdout, stderr = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGTERM)
+            stdout, stderr = proc.communicate()
+            partial = True
         seconds = time.perf_counter() - start
         listed = subprocess.run(
             ["mutmut", "results", "--all", "true"],
@@ -183,9 +197,9 @@ def run_target(t: Target, max_children: int, results: Path | None) -> dict:
             from fnmatch import fnmatchcase
 
             fates = {n: f for n, f in fates.items() if any(fnmatchcase(n, g) for g in t.functions)}
-        if run.returncode != 0 or not fates:
-            sys.stderr.write(run.stdout[-4000:] + run.stderr[-4000:])
-            raise SystemExit(f"mutmut failed on target {t.name} (exit {run.returncode})")
+        if (proc.returncode != 0 and not partial) or not fates:
+            sys.stderr.write(stdout[-4000:] + stderr[-4000:])
+            raise SystemExit(f"mutmut failed on target {t.name} (exit {proc.returncode})")
         survivors = {}
         for name, fate in sorted(fates.items()):
             if fate not in CAUGHT and fate in COUNTED:
@@ -204,6 +218,7 @@ def run_target(t: Target, max_children: int, results: Path | None) -> dict:
             "counts": counts,
             "kill_rate": caught / counted if counted else float("nan"),
             "seconds": round(seconds, 1),
+            "partial": partial,  # stopped by --timeout: "not checked" mutants remain
             "survivors": survivors,
         }
         if results is not None:
@@ -222,6 +237,11 @@ def main() -> None:
     ap.add_argument("--list", action="store_true", help="list the targets and stop")
     ap.add_argument("--max-children", type=int, default=2, help="mutants tested in parallel")
     ap.add_argument("--results", type=Path, help="write TARGET.json files into this folder")
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        help="stop a target's run after this many seconds and report what was checked",
+    )
     args = ap.parse_args()
     if args.list:
         for t in TARGETS.values():
@@ -235,13 +255,14 @@ def main() -> None:
         raise SystemExit("mutmut is not installed: pip install mutmut")
     total_caught = total_counted = 0
     for name in args.targets or list(TARGETS):
-        r = run_target(TARGETS[name], args.max_children, args.results)
+        r = run_target(TARGETS[name], args.max_children, args.results, args.timeout)
         counted = sum(r["counts"].get(k, 0) for k in COUNTED)
         caught = sum(r["counts"].get(k, 0) for k in CAUGHT)
         total_caught, total_counted = total_caught + caught, total_counted + counted
         print(
             f"{name}: {caught}/{counted} mutants caught ({100 * r['kill_rate']:.1f} %), "
-            f"{r['seconds']:.0f} s; {r['counts']}"
+            f"{r['seconds']:.0f} s{' (stopped by --timeout)' if r['partial'] else ''}; "
+            f"{r['counts']}"
         )
         for mutant, s in r["survivors"].items():
             print(f"  {s['fate']}: {mutant}")
