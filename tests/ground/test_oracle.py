@@ -295,3 +295,36 @@ def test_random_domains_ground_as_the_oracle_does() -> None:
             raise AssertionError(f"seed {seed}:\n{text}") from e
     assert valid == 150, valid
     assert statics_negated >= 30, statics_negated
+
+
+# An untyped variable is narrowed only by positive preconditions, so `mk` (X bound by
+# `(q X)`, q of type thing) adds the ill-typed `(p Box)`; `use` narrows Z by `(p Z)` (p of
+# type agent) even though a negated literal comes first. `reset` deletes Terminate facts
+# with ANY, also one that `poke` adds without its activity. Found by mutation testing
+# (docs/testing.md).
+NARROW = """
+domain narrow
+types { agent, item }
+objects { Ann : agent  Box : item }
+predicates { (q thing) (p agent) (done thing) (ready) }
+activities { (act agent thing) }
+DecisionRule mk { X { (q X) } { (p X) } }
+DecisionRule use { Z { (done Z)! (p Z) } { (done Z) } }
+DecisionRule go { X: agent, Y { (q Y) (ready)! } { (act X Y)=1.0 (ready) } }
+DecisionRule reset { X: agent { (ready) } { (Terminate act X ANY)! (ready)! } }
+DecisionRule poke { X: agent { (q X) } { (Terminate act X X) } }
+start { (q Ann) (q Box) }
+goal { (done Ann) }
+"""
+
+
+def test_narrowing_after_a_negated_literal_and_any_over_terminate_facts() -> None:
+    named = assert_agrees(checked(NARROW))
+    names = [r.name for r in named.decisions]
+    assert "mk Box" in names and "(p Box)" in named.facts  # untyped X: not narrowed by (p X)
+    assert [n for n in names if n.startswith("use")] == ["use Ann"]
+    reset = next(r for r in named.decisions if r.name == "reset Ann")
+    ((_, deletes, _),) = reset.outcomes
+    # (act Ann Ann) never runs (X, Y distinct), but poke adds its Terminate fact directly
+    assert "(act Ann Ann)" not in named.facts
+    assert deletes == {"(Terminate act Ann Box)", "(Terminate act Ann Ann)", "(ready)"}
