@@ -11,7 +11,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import ground_or_exit, is_interrupt
+from relplan.cli.common import TIES_HELP, Ties, ground_or_exit, is_interrupt
 from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import DatasetWriter
 from relplan.learn.errors import LearnError
@@ -90,6 +90,7 @@ def collect_command(
     engine: str = typer.Option(
         "auto", "--engine", help="Simulator: auto, fast, numba or reference."
     ),
+    ties: Ties = typer.Option(Ties.random, "--ties", help=TIES_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Run the mc planner and write one record per visited state (see docs/data.md)."""
@@ -168,7 +169,7 @@ def collect_command(
                         explore=explore,
                         seed=seed,
                         first_episode=first,
-                        options=MCOptions(rollouts=rollouts),
+                        options=MCOptions(rollouts=rollouts, ties=ties.value),
                         engine=engine,
                         on_step=on_step,
                         on_episode=on_episode,

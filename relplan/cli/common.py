@@ -29,6 +29,21 @@ class Format(StrEnum):
     json = "json"
 
 
+class Ties(StrEnum):
+    """The --ties choice of the commands that plan with mc: how equal Q estimates are broken."""
+
+    random = "random"
+    first = "first"
+
+
+TIES_HELP = (
+    "mc: equal Q estimates go to a random one of them (relplan's default) or to the first, "
+    "the lowest decision index: WAIT, then the grounder's order. The C++ original (rai's "
+    "FOL_World with a flat MC driver) took the first maximum; the thesis configs in "
+    "experiments/ use first."
+)
+
+
 def print_diagnostics(result: LoadResult, warnings: bool = True) -> None:
     from relplan.lang.diagnostics import render
 

@@ -11,7 +11,7 @@ import typer
 from rich.table import Table
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import Format, ground_or_exit
+from relplan.cli.common import TIES_HELP, Format, Ties, ground_or_exit
 from relplan.learn.evaluate import ErrorStats, LeafErrors, leaf_errors, rollout_leaves
 from relplan.plan.episode import run_episode
 from relplan.plan.exact import DEFAULT_MAX_STATES, SolverError, solve
@@ -48,6 +48,7 @@ def evaluate_command(
         200, "--rollouts", "-n", min=1, help="mc rollouts per decision of those episodes."
     ),
     per_state: int = typer.Option(20, "--per-state", min=1, help="Leaves drawn from every start."),
+    ties: Ties = typer.Option(Ties.random, "--ties", help=TIES_HELP),
     seed: int = typer.Option(0, "--seed", "-s", help="Seed of the episodes and the leaves."),
     max_states: int = typer.Option(
         DEFAULT_MAX_STATES, "--max-states", help="The exact solver's state limit."
@@ -78,7 +79,7 @@ def evaluate_command(
             built[name] = make_heuristic(name, request)
         except HeuristicError as exc:
             raise fail(f"--heuristic {name}: {exc.message}", exc.hint) from None
-    planner = MCPlanner(task, MCOptions(rollouts=rollouts))
+    planner = MCPlanner(task, MCOptions(rollouts=rollouts, ties=ties.value))
     starts: list[State] = []
     for ep in range(episodes):
         result = run_episode(task, planner, seed, ep, keep_records=True)

@@ -11,7 +11,7 @@ import numpy as np
 import typer
 
 from relplan.cli.app import app, err, fail, out
-from relplan.cli.common import Format, ground_or_exit
+from relplan.cli.common import TIES_HELP, Format, Ties, ground_or_exit
 from relplan.ground.task import GroundTask
 from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
@@ -96,6 +96,7 @@ def run(
         "--first-action",
         help="mc: random (thesis) or round-robin first actions.",
     ),
+    ties: Ties | None = typer.Option(None, "--ties", help=TIES_HELP, show_default=False),
     rollout_dead_ends: bool = typer.Option(
         True,
         "--rollout-dead-ends/--no-rollout-dead-ends",
@@ -195,6 +196,7 @@ def run(
             init=init.value,
             init_visits=init_visits,
             first_action=first_action.value,
+            ties=None if ties is None else ties.value,
             rollout_dead_ends=rollout_dead_ends,
             thesis_terminal=thesis_terminal,
             rollout_horizon=_rollout_horizon(rollout_horizon),
@@ -248,6 +250,7 @@ def run(
             "time_limit": time_limit,
             "depth": depth,
             "heuristic": heuristic,
+            "ties": (ties or Ties.random).value if planner is PlannerName.mc else None,
             "seed": seed,
         }
         out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
@@ -257,6 +260,8 @@ def run(
 
 
 def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
+    if name is not PlannerName.mc and kw["ties"] is not None:
+        raise ValueError("--ties is an mc option")
     if name is PlannerName.random:
         from relplan.plan.random_policy import RandomPlanner
 
@@ -278,6 +283,7 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
             **common,  # type: ignore[arg-type]
             backup=backup or "max",  # type: ignore[arg-type]
             first_action=kw["first_action"],  # type: ignore[arg-type]
+            ties=kw["ties"] or "random",  # type: ignore[arg-type]
             thesis_terminal=bool(kw["thesis_terminal"]),
             rollout_horizon=kw["rollout_horizon"],  # type: ignore[arg-type]
         )

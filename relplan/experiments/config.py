@@ -39,6 +39,7 @@ from pydantic import (
 from relplan.errors import RelplanError
 
 FeatureKind = Literal["F", "FF2", "FA", "FF2A", "FxA"]
+Ties = Literal["random", "first"]
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
 DEFAULT_LAMBDAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
 
@@ -49,16 +50,16 @@ class ConfigError(RelplanError):
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    # Options added after results were first stored: when false they are left out of the
-    # dump, so the spec hashes (and fingerprints) of specs without them are what they were
-    # before the option existed, and their stored results stay valid.
-    _omit_when_false: ClassVar[tuple[str, ...]] = ()
+    # Options added after results were first stored: at their default they are left out of
+    # the dump, so the spec hashes (and fingerprints) of specs without them are what they
+    # were before the option existed, and their stored results stay valid.
+    _omit_when_default: ClassVar[tuple[str, ...]] = ()
 
     @model_serializer(mode="wrap")
     def _omit_new_options(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
         data: dict[str, Any] = handler(self)
-        for key in self._omit_when_false:
-            if not getattr(self, key):
+        for key in self._omit_when_default:
+            if getattr(self, key) == type(self).model_fields[key].default:
                 data.pop(key, None)
         return data
 
@@ -86,11 +87,14 @@ class DatasetPart(_Strict):
     rollout_horizon: int | None = Field(default=None, ge=1)
     backup: Literal["max", "mean"] = "max"
     first_action: Literal["random", "round-robin"] = "random"
+    # Equal Q estimates: a random one (relplan's default) or the lowest decision index, as
+    # the C++ original's planner took (`relplan collect --ties first`).
+    ties: Ties = "random"
     # Plan every recorded state a second time with independent random numbers and keep
     # each action's best return there (`relplan collect --twin`): the test sets' noise
     # floor, `chi_floor` in fits.csv / chi.csv. About doubles the part's collection time.
     twin: bool = False
-    _omit_when_false: ClassVar[tuple[str, ...]] = ("twin",)
+    _omit_when_default: ClassVar[tuple[str, ...]] = ("twin", "ties")
 
     @model_validator(mode="after")
     def _one_size(self) -> DatasetPart:
@@ -131,7 +135,7 @@ class FitSpec(_Strict):
     # target is the return of failed rollouts, not a distance to the goal. Needs data with
     # success counts (every dataset the runner collects has them).
     drop_unreached: bool = False
-    _omit_when_false: ClassVar[tuple[str, ...]] = ("drop_unreached",)
+    _omit_when_default: ClassVar[tuple[str, ...]] = ("drop_unreached",)
     description: str = ""
 
     @field_validator("features", mode="before")
@@ -163,13 +167,18 @@ class PlannerSpec(_Strict):
     model: str | None = None
     backup: Literal["max", "mean"] = "max"
     first_action: Literal["random", "round-robin"] = "random"
+    # mc: equal Q estimates go to a random one, or to the first (`relplan run --ties`)
+    ties: Ties = "random"
     thesis_terminal: bool = False
     rollout_horizon: int | None = Field(default=None, ge=1)
     label: str = ""
     color: str | None = None
+    _omit_when_default: ClassVar[tuple[str, ...]] = ("ties",)
 
     @model_validator(mode="after")
     def _model_for_ridge(self) -> PlannerSpec:
+        if self.ties != "random" and self.planner != "mc":
+            raise ValueError(f'ties = "{self.ties}" is an mc setting (planner is {self.planner})')
         if self.heuristic.startswith("ridge-") and self.model is None:
             raise ValueError(f'heuristic {self.heuristic} needs `model = "FIT/FEATURE"`')
         if self.heuristic != "none" and self.depth is None:

@@ -90,6 +90,7 @@ def _rollout_options(planner: dict[str, Any], rollouts: int, rollout_dead_ends: 
         depth=planner.get("depth"),
         backup=planner.get("backup", "max"),
         first_action=planner.get("first_action", "random"),
+        ties=planner.get("ties", "random"),
         thesis_terminal=bool(planner.get("thesis_terminal", False)),
         rollout_dead_ends=rollout_dead_ends,
         rollout_horizon=planner.get("rollout_horizon"),
@@ -226,6 +227,7 @@ def collect_episode(
     episode: int,
     seed: int,
     twin: bool = False,
+    ties: str = "random",
 ) -> CollectedEpisode:
     """One episode of the ``mc`` planner with every visited state recorded (as
     ``relplan collect`` records it, with ``twin`` as ``relplan collect --twin``)."""
@@ -237,6 +239,7 @@ def collect_episode(
         rollouts=rollouts,
         backup=backup,  # type: ignore[arg-type]
         first_action=first_action,  # type: ignore[arg-type]
+        ties=ties,  # type: ignore[arg-type]
         rollout_dead_ends=rollout_dead_ends,
         rollout_horizon=rollout_horizon,
     )

@@ -222,6 +222,7 @@ class Runner:
             first_action=part.first_action,
             seed=derive_seed(self.config.seed, key),
             twin=part.twin,
+            ties=part.ties,
         )
 
     def dataset_spec(self, name: str) -> str:

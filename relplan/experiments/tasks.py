@@ -62,6 +62,7 @@ class EpisodeTask:
     first_action: str
     seed: int
     twin: bool = False  # a second, independent evaluation of every state (collect --twin)
+    ties: str = "random"  # mc's rule for equal Q estimates: random, or first (lowest index)
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,7 @@ def run_episode_task(t: EpisodeTask) -> dict[str, Any]:
         episode=t.episode,
         seed=t.seed,
         twin=t.twin,
+        ties=t.ties,
     )
     seconds = time.perf_counter() - start
     return {
