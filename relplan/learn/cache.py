@@ -28,12 +28,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from relplan.ground.task import GroundTask
-from relplan.learn.collect import collect
-from relplan.learn.dataset import SCHEMA_VERSION, DatasetWriter, read_dataset
+from relplan.learn.collect import CollectStats, collect
+from relplan.learn.dataset import SCHEMA_VERSION, Dataset, DatasetWriter, read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind
 from relplan.learn.model import FORMAT_VERSION, RidgeModel, load_model, save_model
-from relplan.learn.train import fit_model
+from relplan.learn.train import TrainResult, fit_model
 from relplan.plan.mc import MCOptions
 
 
@@ -56,6 +56,11 @@ class Recipe:
     drop_unreached: bool = True
     folds: int = 5
     seed: int = 0
+    # Collection stops (keeping every record so far) once this many seconds have passed,
+    # so that `relplan run BIG --heuristic ridge-F` does not build for ten minutes: on the
+    # suite's big delivery the uncapped recipe took 670 s. Toolbox's collection takes a few
+    # seconds and is unchanged.
+    time_limit: float = 90.0
 
     def key(self) -> str:
         text = json.dumps(
@@ -97,32 +102,55 @@ def cached_paths(
     return d / f"data-{key}.jsonl", d / f"model-{kind.value}-{key}"
 
 
-def collect_default_data(task: GroundTask, path: Path, recipe: Recipe = DEFAULT_RECIPE) -> int:
-    """Collect the recipe's dataset into ``path`` (atomically); returns the record count."""
+class _TimeUp(Exception):
+    """The recipe's time limit has passed (raised between decision steps)."""
+
+
+def collect_default_data(
+    task: GroundTask | list[GroundTask],
+    path: Path,
+    recipe: Recipe = DEFAULT_RECIPE,
+    instances: list[str] | None = None,
+) -> CollectStats:
+    """Collect the recipe's dataset into ``path`` (atomically): its exploring, then its
+    greedy episodes on each task, until the time limit; returns the statistics."""
+    tasks = task if isinstance(task, list) else [task]
     writer = DatasetWriter(path)
+    stats = CollectStats()
+    deadline = time.perf_counter() + recipe.time_limit
+
+    def on_step(_: CollectStats) -> None:
+        if time.perf_counter() > deadline:
+            raise _TimeUp
+
+    first = 0
     try:
-        stats = collect(
-            task,
-            writer,
-            rollouts=recipe.rollouts,
-            episodes=recipe.explore_episodes,
-            explore=recipe.explore,
-            seed=recipe.seed,
-        )
-        stats2 = collect(
-            task,
-            writer,
-            rollouts=recipe.rollouts,
-            episodes=recipe.greedy_episodes,
-            explore=0.0,
-            seed=recipe.seed,
-            first_episode=recipe.explore_episodes,
-        )
+        for i, t in enumerate(tasks):
+            name = None if instances is None else instances[i]
+            for episodes, explore in (
+                (recipe.explore_episodes, recipe.explore),
+                (recipe.greedy_episodes, 0.0),
+            ):
+                collect(
+                    t,
+                    writer,
+                    rollouts=recipe.rollouts,
+                    episodes=episodes,
+                    explore=explore,
+                    seed=recipe.seed,
+                    first_episode=first,
+                    on_step=on_step,
+                    stats=stats,
+                    instance=name,
+                )
+                first += episodes
+    except _TimeUp:
+        stats.timed_out = True
     except BaseException:
         writer.discard()  # a half-collected default set must not be cached as complete
         raise
     writer.close()
-    return stats.records + stats2.records
+    return stats
 
 
 def default_model(
@@ -151,25 +179,116 @@ def default_model(
     t0 = time.perf_counter()
     collected = ""
     if not data.exists():
-        n = collect_default_data(task, data, recipe)
-        episodes = f"{recipe.greedy_episodes} greedy"
-        if recipe.explore_episodes:
-            episodes = f"{recipe.explore_episodes} exploring + " + episodes
-        collected = (
-            f"collected {n} states ({episodes} mc episodes, {recipe.rollouts} rollouts) and "
-        )
+        stats = collect_default_data(task, data, recipe)
+        collected = _collected(stats, recipe) + " and "
     try:
         ds = read_dataset(data)
     except LearnError:
         data.unlink(missing_ok=True)  # damaged: collect afresh
-        n = collect_default_data(task, data, recipe)
+        collect_default_data(task, data, recipe)
         ds = read_dataset(data)
-    result = fit_model(
-        ds, kind, folds=recipe.folds, seed=recipe.seed, drop_unreached=recipe.drop_unreached
-    )
+    result = _fit(ds, kind, recipe)
     save_model(result.model, base)
     dt = time.perf_counter() - t0
     return result.model, (
         f"no --model or --data given: {collected}fitted a default model "
         f"(λ = {result.model.meta.lam:g}) in {dt:.1f} s; cached in {data.parent}"
+    )
+
+
+def _fit(ds: Dataset, kind: FeatureKind, recipe: Recipe) -> TrainResult:
+    """The recipe's fit; when no rollout reached the goal anywhere (a big domain), every
+    row is kept: the unreached rows are then all there is."""
+    drop = recipe.drop_unreached and any(r.reached for r in ds.records)
+    return fit_model(ds, kind, folds=recipe.folds, seed=recipe.seed, drop_unreached=drop)
+
+
+def _collected(stats: CollectStats, recipe: Recipe, where: str = "") -> str:
+    episodes = f"{recipe.greedy_episodes} greedy"
+    if recipe.explore_episodes:
+        episodes = f"{recipe.explore_episodes} exploring + " + episodes
+    text = (
+        f"collected {stats.records} states{where} ({episodes} mc episodes, "
+        f"{recipe.rollouts} rollouts; {stats.successes} of {stats.episodes} reached the goal)"
+    )
+    if stats.timed_out:
+        text += f" until the {recipe.time_limit:g} s limit"
+    return text
+
+
+# -- lifted models: trained on small instances of the domain's family ------------------------
+
+# A family relplan can generate: (module, small sizes). The default lifted model of a task
+# whose domain signature is a family's is collected on these instances, not on the task.
+FAMILIES: tuple[tuple[str, tuple[tuple[int, ...], ...]], ...] = (
+    ("relplan.gen.toolbox_family", ((3, 3), (3, 4), (4, 4))),
+    ("relplan.gen.delivery", ((1, 4, 1), (2, 6, 2), (2, 6, 3), (2, 8, 4))),
+)
+
+LIFTED_RECIPE = Recipe(rollouts=200, explore_episodes=2, greedy_episodes=4, time_limit=90.0)
+
+
+def family_instances(task: GroundTask) -> tuple[list[GroundTask], list[str]] | None:
+    """Small generated instances of ``task``'s domain and their names, if relplan has a
+    generator for it (same signature), else None."""
+    import importlib
+
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+
+    if task.signature is None:
+        return None
+    for module_name, sizes in FAMILIES:
+        module = importlib.import_module(module_name)
+        tasks, names = [], []
+        for size in sizes:
+            loaded = load_text(module.whole_text(*size))
+            assert loaded.domain is not None
+            tasks.append(ground(loaded.domain))
+            names.append(f"{module_name.rsplit('.', 1)[-1]}{'x'.join(map(str, size))}")
+        sig = tasks[0].signature
+        if sig is not None and sig.hash == task.signature.hash:
+            return tasks, names
+    return None
+
+
+def default_lifted_model(
+    task: GroundTask, kind: FeatureKind, *, recipe: Recipe | None = None
+) -> tuple[RidgeModel, str]:
+    """The cached default lifted model for ``task``'s domain (built if missing) and a
+    one-line report. It is collected on small generated instances of the domain when
+    relplan has a generator for it (:data:`FAMILIES`), else on ``task`` itself."""
+    recipe = recipe if recipe is not None else LIFTED_RECIPE
+    if task.signature is None:
+        raise LearnError("the task has no domain signature", "ground it with this relplan")
+    key = recipe.key()
+    d = cache_root() / f"signature-{task.signature.hash}"
+    data, base = d / f"data-{key}.jsonl", d / f"model-{kind.value}-{key}"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LearnError(
+            f"cannot create the cache directory {d}: {exc.strerror}",
+            "set RELPLAN_CACHE to a writable directory, or pass --model / --data",
+        ) from None
+    if base.with_name(base.name + ".json").exists():
+        try:
+            return load_model(base), f"using the cached default model {base}.json"
+        except LearnError:
+            pass  # a damaged cache entry is rebuilt below
+    t0 = time.perf_counter()
+    family = family_instances(task)
+    tasks, names = family if family is not None else ([task], [task.problem or task.name])
+    collected = ""
+    if not data.exists():
+        stats = collect_default_data(tasks, data, recipe, instances=names)
+        where = f" on {', '.join(names)}" if family is not None else " on this task"
+        collected = _collected(stats, recipe, where) + " and "
+    ds = read_dataset(data)
+    result = _fit(ds, kind, recipe)
+    save_model(result.model, base)
+    dt = time.perf_counter() - t0
+    return result.model, (
+        f"no --model or --data given: {collected}fitted a default {kind.value} model "
+        f"(λ = {result.model.meta.lam:g}) in {dt:.1f} s; cached in {d}"
     )

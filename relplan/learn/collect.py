@@ -46,6 +46,7 @@ class CollectStats:
     truncated: int = 0
     explored: int = 0
     twins: int = 0  # states evaluated a second time (with twin=True)
+    timed_out: bool = False  # a caller's time limit stopped the collection early
 
 
 def twin_generator(seed: int, episode: int) -> np.random.Generator:

@@ -4,7 +4,8 @@ A :class:`LiftedRidgeHeuristic` binds a lifted model (``relplan fit --features W
 instance of the model's domain: it builds the task's graph tables once
 (:class:`~relplan.learn.state_graph.TaskGraphs`) and then, per batch, the state graphs of
 the rows that are not done, their colours and ``V̂(s) = b + counts(s)·w`` (a colour the
-model never saw has weight 0). Done rows are worth 0. Nothing in the model names an
+model never saw has weight 0), clipped to what the task can still pay
+(:func:`value_ceiling`). Done rows are worth 0. Nothing in the model names an
 object, so one fitted on three-arm toolboxes evaluates six-arm ones.
 
 The model must come from the same domain: its signature hash (types, predicates,
@@ -50,17 +51,34 @@ class LiftedRidgeHeuristic:
         self.graphs = TaskGraphs(task)
         self.coef = model.coef
         self.b = float(model.intercept)
+        self.ceiling = value_ceiling(task)
 
     def state_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
         out = np.zeros(len(bs), dtype=np.float64)
         rows = np.flatnonzero(~bs.done)
         if len(rows):
             g = self.graphs.batch(bs, rows)
-            out[rows] = self.space.predict(g, self.coef, self.b)
+            out[rows] = np.minimum(self.space.predict(g, self.coef, self.b), self.ceiling)
         return out
 
     def action_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
         raise NotImplementedError(f"{self.name} estimates state values only (V̂, not Q̂)")
+
+
+def value_ceiling(task: GroundTask) -> float:
+    """The most a state that is not done can still earn: the goal reward less one step's
+    cost (at least one more decision is needed), when no reward term pays anything;
+    otherwise no bound (``inf``).
+
+    A linear model over counts extrapolates on instances bigger than its training ones
+    (more arms, more parts fixed: on 5x5 toolboxes it valued states one fixing short of
+    the goal at 126 when the goal pays 100), and a planner then prefers such a state to
+    reaching the goal. Clipped, reaching the goal inside a rollout is worth at least as
+    much as any leaf."""
+    o = task.options
+    if any(t.value > 0 for t in task.reward_terms):
+        return float("inf")
+    return float(o.goal_reward - o.step_cost)
 
 
 def check_signature(

@@ -155,3 +155,42 @@ def test_cache_root_resolution(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) 
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert cache.cache_root() == tmp_path / "home" / ".cache" / "relplan"
     assert cache.Recipe().key() != cache.Recipe(rollouts=7).key()
+
+
+def test_default_recipe_stops_at_its_time_limit(tmp_path: Path, toolbox) -> None:
+    """The collection keeps what it has when the limit passes (here: at the first step)."""
+    from relplan.learn.dataset import read_dataset
+
+    capped = cache.Recipe(rollouts=5, explore_episodes=1, greedy_episodes=3, time_limit=0.0)
+    stats = cache.collect_default_data(toolbox, tmp_path / "d.jsonl", capped)
+    assert stats.timed_out and stats.records == 1 and stats.episodes == 0
+    assert len(read_dataset(tmp_path / "d.jsonl")) == 1
+    whole = cache.Recipe(rollouts=5, explore_episodes=1, greedy_episodes=1, time_limit=600.0)
+    stats = cache.collect_default_data(toolbox, tmp_path / "e.jsonl", whole)
+    assert not stats.timed_out and stats.episodes == 2
+    assert cache.Recipe().key() != cache.Recipe(time_limit=1.0).key()
+
+
+def test_default_lifted_model_is_trained_on_small_family_instances(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    import relplan
+    from relplan.gen import toolbox_family as tf
+    from relplan.learn.dataset import read_dataset
+
+    monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
+    small = cache.Recipe(rollouts=10, explore_episodes=0, greedy_episodes=1, time_limit=600)
+    monkeypatch.setattr(cache, "LIFTED_RECIPE", small)
+    big = relplan.ground(relplan.load_text(tf.whole_text(5, 5)).domain)
+    h = make_heuristic("ridge-WL", HeuristicRequest(task=big))
+    message = capsys.readouterr().err
+    assert len(message.strip().splitlines()) == 1
+    assert "on toolbox_family3x3, toolbox_family3x4, toolbox_family4x4" in message
+    (data,) = (tmp_path / "cache").glob("signature-*/data-*.jsonl")
+    ds = read_dataset(data)
+    assert len(ds.instances) == 3 and big.domain_hash not in ds.instances
+    # the same model serves another instance of the domain from the cache
+    other = relplan.ground(relplan.load_text(tf.whole_text(6, 6)).domain)
+    h2 = make_heuristic("ridge-WL", HeuristicRequest(task=other))
+    assert "using the cached default model" in capsys.readouterr().err
+    assert np.array_equal(h.model.coef, h2.model.coef)

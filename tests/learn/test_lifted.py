@@ -243,3 +243,16 @@ def test_ridge_model_of_facts_is_unchanged_by_lifted_fields(tmp_path: Path) -> N
     meta = json.loads(js.read_text())
     assert not {"colours", "iterations", "signature"} & set(meta)
     assert isinstance(load_model(tmp_path / "f"), RidgeModel)
+
+
+def test_values_are_clipped_to_what_the_task_can_still_pay() -> None:
+    task = toolbox(3, 3)
+    bs = random_states(task, n=8, steps=4)
+    values = np.linspace(0, 300, len(bs))  # targets beyond the goal reward of 100
+    model = fit_model(
+        Dataset(path="mem", records=records_of(task, bs, values)), FeatureKind.WL, lam=1e-6
+    ).model
+    h = LiftedRidgeHeuristic(model, task)
+    v = h.state_values(bs, np.ones((len(bs), task.n_decisions), dtype=bool))
+    assert h.ceiling == 99.0  # goal 100, one more step at cost 1
+    assert v.max() == 99.0 and v.min() < 50
