@@ -1,0 +1,298 @@
+"""Transfer: lifted heuristics trained on small instances, used on big ones.
+
+    python benchmarks/bench_transfer.py toolbox            # 3x3..4x5 -> 3x3..6x6
+    python benchmarks/bench_transfer.py delivery           # 2-4 parcels -> 6 and 12
+    python benchmarks/bench_transfer.py toolbox --episodes 10 --out /tmp/t   # quicker
+
+For one instance family it
+
+1. collects training data with ``mc`` on the small training instances (greedy episodes
+   and exploring ones, as the default recipe; ``relplan collect FILE...`` does the same),
+2. fits ridge on the lifted features WL and PC (λ by 5-fold CV, unreached rows left out),
+3. runs ``mc`` at equal rollouts per decision on every test instance with no heuristic
+   (full rollouts: the planner as ``relplan run --planner mc`` runs it) and with each
+   lifted heuristic (rollouts truncated after ``--depth`` decisions), the same episode
+   seeds for all, and
+4. solves each test instance exactly where the solver finishes (its optimal success
+   probability and expected decisions are the reference).
+
+It writes ``transfer-FAMILY.json`` and a markdown table to ``--out`` and the figure
+(success and steps against instance size) as PNG and SVG. Every random choice flows from
+``--seed``. Timings are ms per decision measured in this run (no cross-run comparison).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+import relplan
+from relplan.ground.task import GroundTask
+from relplan.learn.collect import CollectStats, collect
+from relplan.learn.dataset import DatasetWriter, read_dataset
+from relplan.learn.features import FeatureKind
+from relplan.learn.lifted_heuristic import LiftedRidgeHeuristic
+from relplan.learn.model import load_model, save_model
+from relplan.learn.train import fit_model
+from relplan.plan.episode import run_episodes
+from relplan.plan.mc import MCOptions, MCPlanner
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FAMILIES = {
+    # name: (generator module, training sizes, test sizes, size label, size of an instance)
+    "toolbox": (
+        "relplan.gen.toolbox_family",
+        [(3, 3), (3, 4), (3, 5), (4, 4), (4, 5)],
+        [(3, 3), (4, 4), (5, 5), (6, 6)],
+        "agents x objects",
+    ),
+    "delivery": (
+        "relplan.gen.delivery",
+        [(2, 6, 2), (2, 6, 3), (2, 8, 4), (3, 8, 4)],
+        [(2, 8, 4), (4, 12, 6), (4, 12, 12)],
+        "vans x sites x parcels",
+    ),
+}
+
+
+def cpu_name() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name:"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def task_of(module: str, size: tuple[int, ...]) -> GroundTask:
+    import importlib
+
+    gen = importlib.import_module(module)
+    loaded = relplan.load_text(gen.whole_text(*size))
+    assert loaded.domain is not None
+    return relplan.ground(loaded.domain)
+
+
+def label(size: tuple[int, ...]) -> str:
+    return "x".join(map(str, size))
+
+
+def collect_training(
+    module: str, sizes: list[tuple[int, ...]], path: Path, args: argparse.Namespace
+) -> CollectStats:
+    stats = CollectStats()
+    with DatasetWriter(path) as writer:
+        first = 0
+        for size in sizes:
+            task = task_of(module, size)
+            for episodes, explore in ((args.train_explore, 0.3), (args.train_greedy, 0.0)):
+                collect(
+                    task,
+                    writer,
+                    rollouts=args.train_rollouts,
+                    episodes=episodes,
+                    explore=explore,
+                    seed=args.seed,
+                    first_episode=first,
+                    stats=stats,
+                    instance=label(size),
+                )
+                first += episodes
+    return stats
+
+
+def run(task: GroundTask, heuristic, depth: int | None, args: argparse.Namespace) -> dict:
+    opts = MCOptions(rollouts=args.rollouts, depth=depth)
+    planner = MCPlanner(task, opts, heuristic)
+    t0 = time.perf_counter()
+    summary = run_episodes(task, planner, args.episodes, args.seed + 1000)
+    wall = time.perf_counter() - t0
+    results = summary.episodes
+    ok = [r for r in results if r.success]
+    decisions = sum(r.steps for r in results)
+    return {
+        "episodes": len(results),
+        "success": len(ok) / len(results),
+        "successes": len(ok),
+        "dead_ends": sum(r.dead_end for r in results),
+        "truncated": sum(r.truncated for r in results),
+        "steps_mean": float(np.mean([r.steps for r in ok])) if ok else None,
+        "steps_sd": float(np.std([r.steps for r in ok], ddof=1)) if len(ok) > 1 else None,
+        "return_mean": float(np.mean([r.return_ for r in results])),
+        "ms_per_decision": 1000 * sum(r.seconds for r in results) / max(decisions, 1),
+        "wall_s": wall,
+    }
+
+
+def exact(task: GroundTask, max_states: int) -> dict | None:
+    from relplan.plan.exact import solve
+
+    try:
+        sol = solve(task, max_states=max_states)
+    except Exception as exc:  # too large, or a chaining loop: no reference then
+        return {"solved": False, "why": str(exc).splitlines()[0][:120]}
+    return {
+        "solved": True,
+        "success": float(sol.success_probability),
+        "expected_decisions": float(sol.expected_decisions),
+        "min_decisions": sol.min_decisions,
+    }
+
+
+def figure(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = [row["size"] for row in result["test"]]
+    x = np.arange(len(sizes))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    names = ["none", *result["heuristics"]]
+    for i, name in enumerate(names):
+        succ = [row["runs"][name]["success"] for row in result["test"]]
+        steps = [row["runs"][name]["steps_mean"] for row in result["test"]]
+        off = (i - (len(names) - 1) / 2) * 0.08
+        a1.plot(x + off, succ, "o-", label=f"mc + {name}")
+        a2.plot(x + off, [np.nan if s is None else s for s in steps], "o-", label=f"mc + {name}")
+    ex = [row["exact"] for row in result["test"]]
+    ex_x = [i for i, e in enumerate(ex) if e and e.get("solved")]
+    if ex_x:
+        a1.plot(ex_x, [ex[i]["success"] for i in ex_x], "k*", ms=12, label="exact optimum")
+        a2.plot(
+            ex_x, [ex[i]["expected_decisions"] for i in ex_x], "k*", ms=12, label="exact optimum"
+        )
+    for ax, what in ((a1, "success rate"), (a2, "mean steps (successful episodes)")):
+        ax.set_xticks(x, sizes)
+        ax.set_xlabel(result["size_label"] + " (trained on " + ", ".join(result["train"]) + ")")
+        ax.set_ylabel(what)
+        ax.grid(alpha=0.3)
+    a1.set_ylim(-0.05, 1.05)
+    a1.legend(fontsize=8)
+    fig.suptitle(
+        f"{result['family']}: mc, {result['rollouts']} rollouts/decision, "
+        f"depth {result['depth']} with a heuristic, {result['episodes']} episodes"
+    )
+    fig.tight_layout()
+    for ext in ("png", "svg"):
+        fig.savefig(path.with_suffix(f".{ext}"))
+    plt.close(fig)
+
+
+def table(result: dict) -> str:
+    names = ["none", *result["heuristics"]]
+    head = "| instance | " + " | ".join(f"mc + {n}" for n in names) + " | exact |"
+    lines = [head, "|" + " --- |" * (len(names) + 2)]
+    for row in result["test"]:
+        cells = []
+        for n in names:
+            r = row["runs"][n]
+            steps = "—" if r["steps_mean"] is None else f"{r['steps_mean']:.1f}"
+            cells.append(f"{100 * r['success']:.0f}%, {steps} steps, {r['ms_per_decision']:.0f} ms")
+        e = row["exact"]
+        ex = (
+            f"P* = {e['success']:.2f}, {e['expected_decisions']:.1f} decisions"
+            if e and e.get("solved")
+            else "too large"
+        )
+        lines.append(f"| {row['size']} | " + " | ".join(cells) + f" | {ex} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("family", choices=sorted(FAMILIES))
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--rollouts", type=int, default=50)
+    p.add_argument("--depth", type=int, default=10)
+    p.add_argument("--train-rollouts", type=int, default=200)
+    p.add_argument("--train-greedy", type=int, default=6)
+    p.add_argument("--train-explore", type=int, default=3)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--max-states", type=int, default=200_000)
+    p.add_argument("--only", default=None, help="comma-separated test sizes (e.g. 5x5,6x6)")
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "results-data" / "transfer")
+    p.add_argument("--figure", type=Path, default=None)
+    args = p.parse_args(argv)
+    module, train_sizes, test_sizes, size_label = FAMILIES[args.family]
+    if args.only:
+        test_sizes = [s for s in test_sizes if label(s) in args.only.split(",")]
+    args.out.mkdir(parents=True, exist_ok=True)
+    data = args.out / f"train-{args.family}.jsonl"
+    t0 = time.perf_counter()
+    if not data.exists():
+        stats = collect_training(module, train_sizes, data, args)
+        print(
+            f"collected {stats.records} states on {len(train_sizes)} instances "
+            f"({stats.successes} of {stats.episodes} episodes reached the goal) "
+            f"in {time.perf_counter() - t0:.0f} s"
+        )
+    ds = read_dataset(data)
+    models = {}
+    fits = {}
+    for kind in (FeatureKind.WL, FeatureKind.PC):
+        base = args.out / f"model-{args.family}-{kind.value}"
+        res = fit_model(ds, kind, seed=args.seed, drop_unreached=True)
+        save_model(res.model, base)
+        models[f"ridge-{kind.value}"] = load_model(base)
+        info = res.model.meta.training
+        fits[kind.value] = {
+            "columns": res.model.meta.n_features,
+            "lambda": res.model.meta.lam,
+            "chi_train": info.chi_train,
+            "chi_cv": info.chi_cv,
+            "rows": info.rows,
+        }
+        print(f"{kind.value}: {res.model.meta.n_features} colours, χ_cv {info.chi_cv:.3f}")
+    result: dict = {
+        "family": args.family,
+        "size_label": size_label,
+        "train": [label(s) for s in train_sizes],
+        "train_records": len(ds),
+        "fits": fits,
+        "rollouts": args.rollouts,
+        "depth": args.depth,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "cpu": cpu_name(),
+        "heuristics": list(models),
+        "test": [],
+    }
+    for size in test_sizes:
+        task = task_of(module, size)
+        row = {"size": label(size), "facts": task.n_facts, "runs": {}}
+        row["runs"]["none"] = run(task, None, None, args)
+        for name, model in models.items():
+            row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, name), args.depth, args)
+        row["exact"] = exact(task, args.max_states)
+        result["test"].append(row)
+        print(
+            f"{label(size)}: "
+            + "; ".join(
+                f"{n} {100 * r['success']:.0f}% "
+                f"{'-' if r['steps_mean'] is None else round(r['steps_mean'], 1)} steps "
+                f"{r['ms_per_decision']:.0f} ms"
+                for n, r in row["runs"].items()
+            ),
+            flush=True,
+        )
+    (args.out / f"transfer-{args.family}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (args.out / f"transfer-{args.family}.md").write_text(table(result) + "\n")
+    fig = args.figure or ROOT / "docs" / "figures" / f"transfer-{args.family}"
+    figure(result, fig)
+    print(table(result))
+    print(f"CPU: {result['cpu']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
