@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from relplan.ground.task import WAIT_NAME
 from relplan.learn.dataset import DECISION_PREFIX, Dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import Design, FeatureKind, FeatureSpace
@@ -171,6 +172,7 @@ def signature_info(ds: Dataset) -> SignatureInfo:
                 preds.setdefault(parse_atom(f)[0].removeprefix("Terminate "), None)
         for a in r.actions:
             rules.setdefault(parse_decision(a.action)[0], None)
+    rules.pop(WAIT_NAME, None)  # WAIT is every domain's, not a rule of this one
     assert ds.signature is not None
     return SignatureInfo(
         hash=ds.signature, predicates=list(preds), rules=list(rules), instances=list(instances)
