@@ -34,6 +34,7 @@ from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind
 from relplan.learn.model import FORMAT_VERSION, RidgeModel, load_model, save_model
 from relplan.learn.train import TrainResult, fit_model
+from relplan.plan.heuristic import Heuristic
 from relplan.plan.mc import MCOptions
 
 
@@ -60,7 +61,18 @@ class Recipe:
     # so that `relplan run BIG --heuristic ridge-F` does not build for ten minutes: on the
     # suite's big delivery the uncapped recipe took 670 s. Toolbox's collection takes a few
     # seconds and is unchanged.
-    time_limit: float = 90.0
+    time_limit: float = 105.0
+    # The thesis's recipe runs for at most `plain_limit` seconds; when none of its rollouts
+    # has reached the goal by then, its data are dropped and the rest of `time_limit` goes
+    # to guided episodes: mc whose rollouts are truncated after `guided_depth` decisions and
+    # valued by the domain-independent `guide` heuristic, which reach the goal where random
+    # rollouts never do. Their targets are estimates through the guide's values, not
+    # returns of whole rollouts, so they are all fitted (no unreached rows to drop).
+    plain_limit: float = 45.0
+    guide: str = "hff"
+    guided_rollouts: int = 50
+    guided_depth: int = 10
+    guided_episodes: int = 20
 
     def key(self) -> str:
         text = json.dumps(
@@ -111,13 +123,19 @@ def collect_default_data(
     path: Path,
     recipe: Recipe = DEFAULT_RECIPE,
     instances: list[str] | None = None,
+    *,
+    time_limit: float | None = None,
+    guided: bool = False,
 ) -> CollectStats:
     """Collect the recipe's dataset into ``path`` (atomically): its exploring, then its
-    greedy episodes on each task, until the time limit; returns the statistics."""
+    greedy episodes on each task, until the time limit; returns the statistics. With
+    ``guided``, the episodes are the recipe's guided ones instead (mc with truncated
+    rollouts valued by the domain-independent ``recipe.guide`` heuristic)."""
     tasks = task if isinstance(task, list) else [task]
     writer = DatasetWriter(path)
     stats = CollectStats()
-    deadline = time.perf_counter() + recipe.time_limit
+    limit = recipe.time_limit if time_limit is None else time_limit
+    deadline = time.perf_counter() + limit
 
     def on_step(_: CollectStats) -> None:
         if time.perf_counter() > deadline:
@@ -127,10 +145,16 @@ def collect_default_data(
     try:
         for i, t in enumerate(tasks):
             name = None if instances is None else instances[i]
-            for episodes, explore in (
+            plan: list[tuple[int, float]] = [
                 (recipe.explore_episodes, recipe.explore),
                 (recipe.greedy_episodes, 0.0),
-            ):
+            ]
+            options, heuristic = None, None
+            if guided:
+                plan = [(recipe.guided_episodes, 0.0)]
+                options = MCOptions(rollouts=recipe.guided_rollouts, depth=recipe.guided_depth)
+                heuristic = _guide(t, recipe.guide)
+            for episodes, explore in plan:
                 collect(
                     t,
                     writer,
@@ -139,9 +163,11 @@ def collect_default_data(
                     explore=explore,
                     seed=recipe.seed,
                     first_episode=first,
+                    options=options,
                     on_step=on_step,
                     stats=stats,
                     instance=name,
+                    heuristic=heuristic,
                 )
                 first += episodes
     except _TimeUp:
@@ -151,6 +177,34 @@ def collect_default_data(
         raise
     writer.close()
     return stats
+
+
+def _guide(task: GroundTask, name: str) -> Heuristic:
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    return make_heuristic(name, HeuristicRequest(task=task, quiet=True))
+
+
+def collect_recipe_data(
+    task: GroundTask, path: Path, recipe: Recipe = DEFAULT_RECIPE
+) -> tuple[CollectStats, bool]:
+    """The default data: the thesis's recipe for ``recipe.plain_limit`` seconds; if none
+    of its rollouts reached the goal by then (a big domain, where random rollouts never
+    do), the guided recipe instead for the rest of ``recipe.time_limit``. Returns the
+    statistics and whether the data are guided."""
+    t0 = time.perf_counter()
+    stats = collect_default_data(task, path, recipe, time_limit=recipe.plain_limit)
+    if stats.successes or _any_reached(path):
+        return stats, False
+    rest = max(recipe.time_limit - (time.perf_counter() - t0), recipe.time_limit / 4)
+    return collect_default_data(task, path, recipe, time_limit=rest, guided=True), True
+
+
+def _any_reached(path: Path) -> bool:
+    try:
+        return any(r.reached for r in read_dataset(path).records)
+    except LearnError:
+        return False
 
 
 def default_model(
@@ -179,15 +233,20 @@ def default_model(
     t0 = time.perf_counter()
     collected = ""
     if not data.exists():
-        stats = collect_default_data(task, data, recipe)
-        collected = _collected(stats, recipe) + " and "
+        _guided_marker(data).unlink(missing_ok=True)
+        stats, guided = collect_recipe_data(task, data, recipe)
+        if guided:
+            _guided_marker(data).touch()
+        collected = _collected(stats, recipe, guided=guided) + " and "
     try:
         ds = read_dataset(data)
     except LearnError:
         data.unlink(missing_ok=True)  # damaged: collect afresh
-        collect_default_data(task, data, recipe)
+        _, guided = collect_recipe_data(task, data, recipe)
+        if guided:
+            _guided_marker(data).touch()
         ds = read_dataset(data)
-    result = _fit(ds, kind, recipe)
+    result = _fit(ds, kind, recipe, _guided_marker(data).exists())
     save_model(result.model, base)
     dt = time.perf_counter() - t0
     return result.model, (
@@ -196,17 +255,33 @@ def default_model(
     )
 
 
-def _fit(ds: Dataset, kind: FeatureKind, recipe: Recipe) -> TrainResult:
-    """The recipe's fit; when no rollout reached the goal anywhere (a big domain), every
-    row is kept: the unreached rows are then all there is."""
-    drop = recipe.drop_unreached and any(r.reached for r in ds.records)
+def _fit(ds: Dataset, kind: FeatureKind, recipe: Recipe, guided: bool) -> TrainResult:
+    """The recipe's fit. Unreached rows are left out of data of whole rollouts; guided
+    data (truncated rollouts: few reach the goal within their depth, their values come
+    through the guide) and data where no rollout reached the goal anywhere are fitted whole."""
+    drop = recipe.drop_unreached and not guided and any(r.reached for r in ds.records)
     return fit_model(ds, kind, folds=recipe.folds, seed=recipe.seed, drop_unreached=drop)
 
 
-def _collected(stats: CollectStats, recipe: Recipe, where: str = "") -> str:
+def _guided_marker(data: Path) -> Path:
+    """Beside guided default data: says how they were collected (for the other kinds' fits)."""
+    return data.with_suffix(".guided")
+
+
+def _collected(stats: CollectStats, recipe: Recipe, where: str = "", guided: bool = False) -> str:
     episodes = f"{recipe.greedy_episodes} greedy"
     if recipe.explore_episodes:
         episodes = f"{recipe.explore_episodes} exploring + " + episodes
+    if guided:
+        text = (
+            f"no rollout of the thesis's recipe reached the goal in {recipe.plain_limit:g} s; "
+            f"collected {stats.records} states{where} ({stats.episodes} mc episodes, "
+            f"{recipe.guided_rollouts} rollouts truncated at depth {recipe.guided_depth} and "
+            f"valued by {recipe.guide}; {stats.successes} reached the goal)"
+        )
+        if stats.timed_out:
+            text += f" until the {recipe.time_limit:g} s limit"
+        return text
     text = (
         f"collected {stats.records} states{where} ({episodes} mc episodes, "
         f"{recipe.rollouts} rollouts; {stats.successes} of {stats.episodes} reached the goal)"
@@ -285,7 +360,7 @@ def default_lifted_model(
         where = f" on {', '.join(names)}" if family is not None else " on this task"
         collected = _collected(stats, recipe, where) + " and "
     ds = read_dataset(data)
-    result = _fit(ds, kind, recipe)
+    result = _fit(ds, kind, recipe, guided=False)
     save_model(result.model, base)
     dt = time.perf_counter() - t0
     return result.model, (

@@ -28,6 +28,7 @@ import numpy as np
 from relplan.ground.task import GroundTask
 from relplan.learn.dataset import DatasetWriter, StateRecord, make_record
 from relplan.plan.episode import EpisodeResult, StepRecord, run_episode
+from relplan.plan.heuristic import Heuristic
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.protocol import Decision, make_simulator_for
 from relplan.sim.batch import Simulator
@@ -163,6 +164,7 @@ def collect(
     stats: CollectStats | None = None,
     twin: bool = False,
     instance: str | None = None,
+    heuristic: Heuristic | None = None,
 ) -> CollectStats:
     """Run ``episodes`` mc episodes and write a record per visited state.
 
@@ -173,7 +175,7 @@ def collect(
     actions and get no twin).
     """
     opts = options or MCOptions(rollouts=rollouts)
-    planner = MCPlanner(task, opts, engine=engine)
+    planner = MCPlanner(task, opts, heuristic, engine=engine)
     world = make_simulator_for(task, engine)
     # the same options and rollout simulator: an identical planner, independent draws
     twins = (

@@ -194,3 +194,25 @@ def test_default_lifted_model_is_trained_on_small_family_instances(
     h2 = make_heuristic("ridge-WL", HeuristicRequest(task=other))
     assert "using the cached default model" in capsys.readouterr().err
     assert np.array_equal(h.model.coef, h2.model.coef)
+
+
+def test_default_recipe_falls_back_to_guided_episodes(
+    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """When the thesis's recipe reaches the goal nowhere in its time (here: 0 s), the rest
+    of the time goes to mc with truncated rollouts valued by hff; all rows are fitted."""
+    monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
+    recipe = cache.Recipe(
+        rollouts=5, plain_limit=0.0, guided_rollouts=5, guided_episodes=1, time_limit=600
+    )
+    monkeypatch.setattr(cache, "DEFAULT_RECIPE", recipe)
+    h = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
+    message = " ".join(capsys.readouterr().err.split())
+    assert "no rollout of the thesis's recipe reached the goal in 0 s" in message
+    assert "valued by hff" in message and "1 reached the goal" in message
+    data, _ = cache.cached_paths(toolbox, FeatureKind.F, recipe)
+    assert data.with_suffix(".guided").exists()
+    assert not h.model.meta.training.drop_unreached
+    # another kind on the same cached data knows they are guided
+    h2 = make_heuristic("ridge-FA", HeuristicRequest(task=toolbox, quiet=True))
+    assert not h2.model.meta.training.drop_unreached
