@@ -189,22 +189,15 @@ def collect_recipe_data(
     task: GroundTask, path: Path, recipe: Recipe = DEFAULT_RECIPE
 ) -> tuple[CollectStats, bool]:
     """The default data: the thesis's recipe for ``recipe.plain_limit`` seconds; if none
-    of its rollouts reached the goal by then (a big domain, where random rollouts never
-    do), the guided recipe instead for the rest of ``recipe.time_limit``. Returns the
+    of its episodes reached the goal by then (a big domain, where random rollouts hardly
+    ever do), the guided recipe instead for the rest of ``recipe.time_limit``. Returns the
     statistics and whether the data are guided."""
     t0 = time.perf_counter()
     stats = collect_default_data(task, path, recipe, time_limit=recipe.plain_limit)
-    if stats.successes or _any_reached(path):
+    if stats.successes:
         return stats, False
     rest = max(recipe.time_limit - (time.perf_counter() - t0), recipe.time_limit / 4)
     return collect_default_data(task, path, recipe, time_limit=rest, guided=True), True
-
-
-def _any_reached(path: Path) -> bool:
-    try:
-        return any(r.reached for r in read_dataset(path).records)
-    except LearnError:
-        return False
 
 
 def default_model(
@@ -259,7 +252,9 @@ def _fit(ds: Dataset, kind: FeatureKind, recipe: Recipe, guided: bool) -> TrainR
     """The recipe's fit. Unreached rows are left out of data of whole rollouts; guided
     data (truncated rollouts: few reach the goal within their depth, their values come
     through the guide) and data where no rollout reached the goal anywhere are fitted whole."""
-    drop = recipe.drop_unreached and not guided and any(r.reached for r in ds.records)
+    reached = sum(1 for r in ds.records if r.reached)
+    # too few reached states to fit and cross-validate on: keep every row
+    drop = recipe.drop_unreached and not guided and reached >= 2 * recipe.folds
     return fit_model(ds, kind, folds=recipe.folds, seed=recipe.seed, drop_unreached=drop)
 
 
