@@ -61,14 +61,14 @@ class Recipe:
     # so that `relplan run BIG --heuristic ridge-F` does not build for ten minutes: on the
     # suite's big delivery the uncapped recipe took 670 s. Toolbox's collection takes a few
     # seconds and is unchanged.
-    time_limit: float = 105.0
+    time_limit: float = 75.0
     # The thesis's recipe runs for at most `plain_limit` seconds; when none of its rollouts
     # has reached the goal by then, its data are dropped and the rest of `time_limit` goes
     # to guided episodes: mc whose rollouts are truncated after `guided_depth` decisions and
     # valued by the domain-independent `guide` heuristic, which reach the goal where random
     # rollouts never do. Their targets are estimates through the guide's values, not
     # returns of whole rollouts, so they are all fitted (no unreached rows to drop).
-    plain_limit: float = 45.0
+    plain_limit: float = 30.0
     guide: str = "hff"
     guided_rollouts: int = 50
     guided_depth: int = 10
