@@ -22,7 +22,7 @@ def validate(
         True, "--lint/--no-lint", help="Also run the lints (RP4xx warnings)."
     ),
 ) -> None:
-    """Parse and check rules files (and lint them); exit 1 if any has an error."""
+    """Parse, check and lint rules files; exit 1 if any has an error."""
     reports = []
     any_error = False
     for path in files:
