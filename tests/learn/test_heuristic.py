@@ -177,19 +177,20 @@ def test_default_recipe_stops_at_its_time_limit(tmp_path: Path, toolbox) -> None
 
 
 def test_default_lifted_model_is_trained_on_small_family_instances(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog
 ) -> None:
     import relplan
     from relplan.gen import toolbox_family as tf
     from relplan.learn.dataset import read_dataset
 
+    caplog.set_level(logging.INFO, logger="relplan")
     monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
     small = cache.Recipe(rollouts=10, explore_episodes=0, greedy_episodes=1, time_limit=600)
     monkeypatch.setattr(cache, "LIFTED_RECIPE", small)
     big = relplan.ground(relplan.load_text(tf.whole_text(5, 5)).domain)
     h = make_heuristic("ridge-WL", HeuristicRequest(task=big))
-    message = capsys.readouterr().err
-    assert len(message.strip().splitlines()) == 1
+    assert len(caplog.messages) == 1
+    message = caplog.messages[0]
     assert "on toolbox_family3x3, toolbox_family3x4, toolbox_family4x4" in message
     (data,) = (tmp_path / "cache").glob("signature-*/data-*.jsonl")
     ds = read_dataset(data)
@@ -197,12 +198,12 @@ def test_default_lifted_model_is_trained_on_small_family_instances(
     # the same model serves another instance of the domain from the cache
     other = relplan.ground(relplan.load_text(tf.whole_text(6, 6)).domain)
     h2 = make_heuristic("ridge-WL", HeuristicRequest(task=other))
-    assert "using the cached default model" in capsys.readouterr().err
+    assert "using the cached default model" in caplog.messages[-1]
     assert np.array_equal(h.model.coef, h2.model.coef)
 
 
 def test_default_recipe_falls_back_to_guided_episodes(
-    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, capsys
+    tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, caplog
 ) -> None:
     """When the thesis's recipe reaches the goal nowhere in its time (here: 0 s), the rest
     of the time goes to mc with truncated rollouts valued by hff; all rows are fitted."""
@@ -211,8 +212,9 @@ def test_default_recipe_falls_back_to_guided_episodes(
         rollouts=5, plain_limit=0.0, guided_rollouts=5, guided_episodes=1, time_limit=600
     )
     monkeypatch.setattr(cache, "DEFAULT_RECIPE", recipe)
+    caplog.set_level(logging.INFO, logger="relplan")
     h = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
-    message = " ".join(capsys.readouterr().err.split())
+    message = caplog.messages[0]
     assert "no rollout of the thesis's recipe reached the goal in 0 s" in message
     assert "valued by hff" in message and "1 reached the goal" in message
     data, _ = cache.cached_paths(toolbox, FeatureKind.F, recipe)
