@@ -27,6 +27,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from relplan.ground.task import GroundTask
 from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import SCHEMA_VERSION, Dataset, DatasetWriter, read_dataset
@@ -61,14 +63,14 @@ class Recipe:
     # so that `relplan run BIG --heuristic ridge-F` does not build for ten minutes: on the
     # suite's big delivery the uncapped recipe took 670 s. Toolbox's collection takes a few
     # seconds and is unchanged.
-    time_limit: float = 75.0
-    # The thesis's recipe runs for at most `plain_limit` seconds; when none of its rollouts
-    # has reached the goal by then, its data are dropped and the rest of `time_limit` goes
-    # to guided episodes: mc whose rollouts are truncated after `guided_depth` decisions and
-    # valued by the domain-independent `guide` heuristic, which reach the goal where random
-    # rollouts never do. Their targets are estimates through the guide's values, not
-    # returns of whole rollouts, so they are all fitted (no unreached rows to drop).
-    plain_limit: float = 30.0
+    time_limit: float = 90.0
+    # When none of `probe_rollouts` random episodes from the start state reaches the goal
+    # (mc's rollouts are random episodes: its estimates would all be failures), the data are
+    # guided episodes instead: mc whose rollouts are truncated after `guided_depth`
+    # decisions and valued by the domain-independent `guide` heuristic, which reach the goal
+    # where random rollouts never do. Their targets are estimates through the guide's
+    # values, not returns of whole rollouts, so they are all fitted (no unreached rows).
+    probe_rollouts: int = 200
     guide: str = "hff"
     guided_rollouts: int = 50
     guided_depth: int = 10
@@ -188,16 +190,28 @@ def _guide(task: GroundTask, name: str) -> Heuristic:
 def collect_recipe_data(
     task: GroundTask, path: Path, recipe: Recipe = DEFAULT_RECIPE
 ) -> tuple[CollectStats, bool]:
-    """The default data: the thesis's recipe for ``recipe.plain_limit`` seconds; if none
-    of its episodes reached the goal by then (a big domain, where random rollouts hardly
-    ever do), the guided recipe instead for the rest of ``recipe.time_limit``. Returns the
-    statistics and whether the data are guided."""
-    t0 = time.perf_counter()
-    stats = collect_default_data(task, path, recipe, time_limit=recipe.plain_limit)
-    if stats.successes:
-        return stats, False
-    rest = max(recipe.time_limit - (time.perf_counter() - t0), recipe.time_limit / 4)
-    return collect_default_data(task, path, recipe, time_limit=rest, guided=True), True
+    """The default data: the thesis's recipe when random rollouts reach the goal from the
+    start state (:func:`random_reach`; they are what its mc planner's estimates are made
+    of), else the guided recipe (a big domain, where they never do). Both stop at
+    ``recipe.time_limit``. Returns the statistics and whether the data are guided."""
+    if random_reach(task, recipe.probe_rollouts, recipe.seed) > 0:
+        return collect_default_data(task, path, recipe), False
+    return collect_default_data(task, path, recipe, guided=True), True
+
+
+def random_reach(task: GroundTask, rollouts: int, seed: int = 0) -> int:
+    """How many of ``rollouts`` uniformly random episodes from the start state reach the
+    goal (one batch in the fast engine; about a second on the suite's big delivery)."""
+    from relplan.plan.protocol import make_simulator_for, uniform_choice
+
+    sim = make_simulator_for(task, "fast")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0xC0FFEE]))
+    bs = sim.reset(rollouts, rng)
+    for _ in range(task.options.horizon + 1):
+        if bs.done.all():
+            break
+        sim.step(bs, uniform_choice(sim.applicable(bs), rng), rng)
+    return int(bs.success.sum())
 
 
 def default_model(
@@ -269,7 +283,7 @@ def _collected(stats: CollectStats, recipe: Recipe, where: str = "", guided: boo
         episodes = f"{recipe.explore_episodes} exploring + " + episodes
     if guided:
         text = (
-            f"no rollout of the thesis's recipe reached the goal in {recipe.plain_limit:g} s; "
+            f"none of {recipe.probe_rollouts} random episodes reached the goal; "
             f"collected {stats.records} states{where} ({stats.episodes} mc episodes, "
             f"{recipe.guided_rollouts} rollouts truncated at depth {recipe.guided_depth} and "
             f"valued by {recipe.guide}; {stats.successes} reached the goal)"

@@ -174,6 +174,7 @@ def test_default_recipe_stops_at_its_time_limit(tmp_path: Path, toolbox) -> None
     stats = cache.collect_default_data(toolbox, tmp_path / "e.jsonl", whole)
     assert not stats.timed_out and stats.episodes == 2
     assert cache.Recipe().key() != cache.Recipe(time_limit=1.0).key()
+    assert cache.random_reach(toolbox, 200) > 0  # toolbox gets the thesis's recipe
 
 
 def test_default_lifted_model_is_trained_on_small_family_instances(
@@ -205,17 +206,17 @@ def test_default_lifted_model_is_trained_on_small_family_instances(
 def test_default_recipe_falls_back_to_guided_episodes(
     tmp_path: Path, toolbox, monkeypatch: pytest.MonkeyPatch, caplog
 ) -> None:
-    """When the thesis's recipe reaches the goal nowhere in its time (here: 0 s), the rest
-    of the time goes to mc with truncated rollouts valued by hff; all rows are fitted."""
+    """When no random episode reaches the goal (here: none is run), the data are mc
+    episodes with truncated rollouts valued by hff; all rows are fitted."""
     monkeypatch.setenv("RELPLAN_CACHE", str(tmp_path / "cache"))
     recipe = cache.Recipe(
-        rollouts=5, plain_limit=0.0, guided_rollouts=5, guided_episodes=1, time_limit=600
+        rollouts=5, probe_rollouts=0, guided_rollouts=5, guided_episodes=1, time_limit=600
     )
     monkeypatch.setattr(cache, "DEFAULT_RECIPE", recipe)
     caplog.set_level(logging.INFO, logger="relplan")
     h = make_heuristic("ridge-F", HeuristicRequest(task=toolbox))
     message = caplog.messages[0]
-    assert "no rollout of the thesis's recipe reached the goal in 0 s" in message
+    assert "none of 0 random episodes reached the goal" in message
     assert "valued by hff" in message and "1 reached the goal" in message
     data, _ = cache.cached_paths(toolbox, FeatureKind.F, recipe)
     assert data.with_suffix(".guided").exists()
