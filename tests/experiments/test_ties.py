@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from testsupport import DOMAINS, load_task
 
-from relplan.experiments import library, run_experiment
+from relplan.experiments import library, load_config, run_experiment
 from relplan.experiments.config import ConfigError, DatasetPart, PlannerSpec, parse_config
 from relplan.learn.dataset import read_dataset
 from relplan.plan.episode import run_episode
@@ -132,3 +132,37 @@ def test_planning_runs_use_their_planners_rule(out: Path) -> None:
             )
             direct = run_episode(task, MCPlanner(task, opts), seed, 0, keep_records=False)
             assert (ran.steps, ran.success) == (direct.steps, direct.success)
+
+
+def test_the_thesis_configs_take_the_first_maximum_and_keep_random_ties_as_a_variant() -> None:
+    root = DOMAINS.parent / "experiments"
+    for name in (
+        "thesis-features",
+        "thesis-planning",
+        "thesis-planning-deadend-rollouts",
+        "thesis-planning-ablations",
+    ):
+        cfg = load_config(root / f"{name}.toml")
+        parts = [part for d in cfg.datasets.values() for part in d.parts]
+        assert parts and all(part.ties == "first" for part in parts), name
+        assert all(p.ties == "first" for p in cfg.planners.values()), name
+    thesis = load_config(root / "thesis-planning.toml")
+    variant = load_config(root / "thesis-planning-random-ties.toml")
+    as_random = thesis.model_copy(
+        update={
+            "datasets": {
+                k: d.model_copy(
+                    update={
+                        "parts": tuple(p.model_copy(update={"ties": "random"}) for p in d.parts)
+                    }
+                )
+                for k, d in thesis.datasets.items()
+            },
+            "planners": {
+                k: p.model_copy(update={"ties": "random"}) for k, p in thesis.planners.items()
+            },
+        }
+    )
+    # the same experiment but for the rule (figures and names aside)
+    assert variant.fingerprint() == as_random.fingerprint()
+    assert {f.name for f in variant.figures} == {f"{f.name}-random-ties" for f in thesis.figures}
