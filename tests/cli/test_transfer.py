@@ -49,6 +49,13 @@ def test_collect_fit_and_run_a_lifted_model_on_a_bigger_instance(tmp_path: Path)
         "-n", "5", "--episodes", "1", "--seed", "1",
     )  # fmt: skip
     assert r.exit_code == 0, r.output
+    # the tree search takes it through the same protocol
+    r = invoke(
+        "run", big, "--planner", "thts", "--heuristic", "ridge-WL", "--model",
+        str(tmp_path / "m"), "--depth", "3", "-n", "5", "--episodes", "1", "--seed", "1",
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "thts" in r.output and "heuristic ridge-WL" in r.output
 
 
 def test_collect_refuses_an_instance_of_another_domain(tmp_path: Path) -> None:
