@@ -17,7 +17,7 @@ import pytest
 from ground.naive import Named, by_name, naive_ground
 from testsupport import whole_tasks
 
-from relplan.ground import ground
+from relplan.ground import GroundingError, ground
 from relplan.lang import ast as A
 from relplan.lang.load import load_file, load_text
 
@@ -328,3 +328,35 @@ def test_narrowing_after_a_negated_literal_and_any_over_terminate_facts() -> Non
     # (act Ann Ann) never runs (X, Y distinct), but poke adds its Terminate fact directly
     assert "(act Ann Ann)" not in named.facts
     assert deletes == {"(Terminate act Ann Box)", "(Terminate act Ann Ann)", "(ready)"}
+
+
+# More mutation-testing finds: a declared type without objects (as a variable's type and
+# as a predicate's argument type), a positive Terminate precondition met by a Terminate
+# fact whose activity never runs, and the RP301 message of a named dead end.
+EMPTY_TYPE = NARROW.replace("types { agent, item }", "types { agent, item, ghost }").replace(
+    "(ready) }\nactivities", "(ready) (haunts ghost) (seen thing) }\nactivities"
+) + (
+    "DecisionRule spook { G: ghost { (ready) } { (haunts G) } }\n"
+    "DecisionRule look { X { (haunts X) } { (seen X) } }\n"
+    "Rule ends { X: agent { (Terminate act X Ann) } { (Terminate act X Ann)! (done X) } }\n"
+)
+
+
+def test_empty_types_and_terminate_preconditions() -> None:
+    named = assert_agrees(checked(EMPTY_TYPE))
+    names = [r.name for r in named.decisions]
+    assert not [n for n in names if n.startswith(("spook", "look"))]  # no ghosts
+    assert [r.name for r in named.world_rules] == ["ends Ann"]  # poke's (Terminate act Ann Ann)
+
+
+def test_rp301_names_a_dead_end() -> None:
+    objects = ", ".join(f"O{i}" for i in range(1, 31))
+    text = (
+        f"domain big\ntypes {{ obj }}\nobjects {{ {objects} : obj }}\n"
+        "predicates { (p obj) }\nDecisionRule d { X: obj { (p X)! } { (p X) } }\n"
+        "deadend crowd { A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }\n"
+        "start { }\ngoal { (p O1) }\n"
+    )
+    with pytest.raises(GroundingError) as info:
+        ground(checked(text))
+    assert info.value.diagnostic.message.startswith("rule `crowd` could have up to 729,000,000")
