@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -162,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     n = 500 if args.quick else 2000
-    print(f"CPU: {cpu_name()}; numba: {'yes' if HAVE_NUMBA else 'no (plain Python)'}")
+    compiled = HAVE_NUMBA and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+    print(f"CPU: {cpu_name()}; numba: {'yes' if compiled else 'no (plain Python)'}")
     toolbox = ground(load_file(DOMAINS / "toolbox.rules").domain)
     rows = bench_task("toolbox", toolbox, n, exact=True)
     delivery = DOMAINS / "delivery.rules"
@@ -173,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         rows += bench_task("toolbox-family 12x12", task, n // 4, exact=False)
     if args.json:
         args.json.write_text(
-            json.dumps({"cpu": cpu_name(), "numba": HAVE_NUMBA, "rows": rows}, indent=1)
+            json.dumps({"cpu": cpu_name(), "numba": compiled, "rows": rows}, indent=1)
         )
     return 0
 

@@ -27,9 +27,11 @@ from relplan.plan.relaxation import (
 )
 
 SOLVED = ["blocks", "gripper", "toolbox", "tyres"]
+# the other shipped domains the solver finishes, for admissibility and dead ends
+MORE = ["toolbox-horizon", "warehouse", "kitchen", "delivery-family/delivery-2x4x2"]
 
 
-@pytest.mark.parametrize("name", SOLVED)
+@pytest.mark.parametrize("name", SOLVED + MORE)
 def test_hmax_never_exceeds_the_fewest_decisions(name: str) -> None:
     """Admissible relative to the solver's ``distance``: the fewest decisions (WAITs counted)
     to the goal if every outcome goes your way, i.e. the all-outcomes optimum, state by state
@@ -39,18 +41,30 @@ def test_hmax_never_exceeds_the_fewest_decisions(name: str) -> None:
     h = relaxed_values(compile_relaxed(sol.task), bs.facts, bs.timers, "hmax")
     dist = sol.distance[ids]
     assert np.all(h <= dist), np.flatnonzero(h > dist)[:5]
-    assert np.all(h[np.isfinite(dist)] >= 1 - 1e-12) or name == "tyres"
+    assert np.all(h >= 1.0)  # no live state satisfies the goal (it would be a success)
     # informative, not 0: on blocks the start is 3 of the optimal 8
     assert h.max() >= 2
 
 
-@pytest.mark.parametrize("name", SOLVED)
+@pytest.mark.parametrize("name", SOLVED + MORE)
 def test_dead_ends_are_never_solvable_states(name: str) -> None:
     sol = solved(name)
     bs, ids = space_batch(sol)
     dead = dead_end_mask(compile_relaxed(sol.task), bs)
     assert not np.any(dead & np.isfinite(sol.distance[ids]))
     assert np.all(sol.prob[ids][dead] == 0.0)
+
+
+def test_delivery_vans_all_broken_is_an_undeclared_dead_end_found() -> None:
+    """Both vans broken down empty: no parcel lost (the declared dead end does not hold),
+    yet hopeless; h_max proves it for every such state the solver reaches."""
+    sol = solved("delivery-family/delivery-2x4x2")
+    bs, ids = space_batch(sol)
+    dead = dead_end_mask(compile_relaxed(sol.task), bs)
+    hopeless = sol.prob[ids] == 0.0
+    assert hopeless.sum() >= 1 and np.array_equal(dead, hopeless)
+    broken = [sol.task.fact_index[f"(broken {v})"] for v in ("V1", "V2")]
+    assert np.all(bs.facts[dead][:, broken])
 
 
 def test_undeclared_dead_end_is_found_through_negative_preconditions() -> None:
