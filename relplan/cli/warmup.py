@@ -1,4 +1,4 @@
-"""`relplan warmup`: compile the rollout kernel once, into numba's cache."""
+"""`relplan warmup`: compile the rollout kernel and the relaxation heuristics into numba's cache."""
 
 from __future__ import annotations
 
@@ -7,18 +7,22 @@ from relplan.cli.app import app, out
 
 @app.command("warmup")
 def warmup_command() -> None:
-    """Compile the rollout kernel into numba's on-disk cache (or load it from there), so that
-    the first planning run does not wait for the compiler. Needed once per installation (and
-    after an upgrade); without numba there is nothing to compile."""
+    """Compile the rollout kernel and the relaxation heuristics into numba's on-disk cache
+    (or load them from there), so that the first planning run does not wait for the
+    compiler. Needed once per installation (and after an upgrade); without numba there is
+    nothing to compile."""
     from relplan.about import numba_cache
+    from relplan.plan import relaxation
     from relplan.sim.kernel import HAVE_NUMBA, warmup
 
     if not HAVE_NUMBA:
         out.print("numba is not installed: relplan uses the numpy engine, nothing to compile")
         return
     seconds = warmup()
+    relaxed = relaxation.warmup()
     cache, entries = numba_cache()
     out.print(
-        f"rollout kernel ready in {seconds:.1f} s (numba cache: {cache}, {entries} functions)",
+        f"rollout kernel ready in {seconds:.1f} s, relaxation heuristics in {relaxed:.1f} s "
+        f"(numba cache: {cache}, {entries} functions)",
         markup=False,
     )

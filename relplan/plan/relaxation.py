@@ -31,8 +31,9 @@ preconditions' costs plus its own, and the search stops as soon as every goal fa
 settled. h_FF (Hoffmann & Nebel 2001) extracts a relaxed plan backwards from the goal
 through h_add's best supporters and sums the costs of its distinct operators.
 
-Without numba (``pip install 'relplan[fast]'`` brings it) the same functions run as plain
-Python with the same results, only slower (:data:`HAVE_NUMBA` says which).
+Where numba cannot be imported the same functions run as plain Python with the same
+results, about 85 times slower (:data:`HAVE_NUMBA` says which). :func:`warmup` compiles them
+into numba's cache ahead of use (``relplan warmup``).
 """
 
 from __future__ import annotations
@@ -507,3 +508,55 @@ def relaxed_plan(tables: RelaxedTables, facts: np.ndarray, timers: np.ndarray) -
     extract_plan(tables, s, tm)
     ops = np.flatnonzero(s.mark_o)
     return [int(o) for o in ops[np.argsort(s.order[ops], kind="stable")]]
+
+
+# -- compiling ahead of use ----------------------------------------------------------------
+
+# A task with every kind of relaxed operator (a decision with two outcomes, a not-fact, an
+# activity started and ended, a world rule reacting to it) and a time cost: the compiled
+# code depends on the argument types only, so compiling it here compiles it for every task.
+_WARMUP_RULES = """
+domain relaxwarmup
+types { coin }
+objects { C1, C2 : coin }
+predicates { (heads coin) (lost coin) }
+activities { (flipping coin) }
+options { wait = on horizon = 12 }
+rewards { goal = 10 step_cost = 1 time_cost = 0.5 dead_end = 10 }
+DecisionRule flip { X: coin { (flipping X)! (heads X)! (lost X)! } { (flipping X)=1.0 } }
+Rule landed {
+  X: coin
+  { (Terminate flipping X) }
+  { (Terminate flipping X)! (flipping X)! (heads X) }
+  { (Terminate flipping X)! (flipping X)! (lost X) }
+  p=[.6 .4]
+}
+start { (flipping C2)=0.5 }
+goal { (heads C1) (heads C2) }
+"""
+
+
+def warmup() -> float:
+    """Compile the relaxation heuristics and their value conversion (or load them from
+    numba's cache) on a small task; returns the seconds it took (0.0 without numba)."""
+    if not HAVE_NUMBA:
+        return 0.0
+    import time
+
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+    from relplan.plan.relaxed_heuristic import RelaxedHeuristic
+    from relplan.sim.batch import BatchState
+
+    start = time.perf_counter()
+    result = load_text(_WARMUP_RULES, name="<relaxation warmup>")
+    assert result.domain is not None, [d.headline() for d in result.diagnostics]
+    task = ground(result.domain)
+    bs = BatchState.empty(2, task.n_facts)
+    bs.facts[:, list(task.init)] = True
+    for f, left in task.init_timers:
+        bs.timers[:, f] = left
+    for kind in KIND_CODES:
+        RelaxedHeuristic(task, kind).state_values(bs, np.ones((2, task.n_decisions), bool))
+    relaxed_plan(compile_relaxed(task), bs.facts[0], bs.timers[0])
+    return time.perf_counter() - start

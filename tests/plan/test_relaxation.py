@@ -28,7 +28,16 @@ from relplan.plan.relaxation import (
 
 SOLVED = ["blocks", "gripper", "toolbox", "tyres"]
 # the other shipped domains the solver finishes, for admissibility and dead ends
-MORE = ["toolbox-horizon", "warehouse", "kitchen", "delivery-family/delivery-2x4x2"]
+MORE = [
+    "toolbox-horizon",
+    "warehouse",
+    "kitchen",
+    "delivery-family/delivery-2x4x2",
+    "tireworld",
+    "crossing",
+    "slippery-blocks",
+    "sysadmin",
+]
 
 
 @pytest.mark.parametrize("name", SOLVED + MORE)
@@ -65,6 +74,15 @@ def test_delivery_vans_all_broken_is_an_undeclared_dead_end_found() -> None:
     assert hopeless.sum() >= 1 and np.array_equal(dead, hopeless)
     broken = [sol.task.fact_index[f"(broken {v})"] for v in ("V1", "V2")]
     assert np.all(bs.facts[dead][:, broken])
+
+
+def test_sysadmin_fried_servers_are_proven_dead() -> None:
+    """sysadmin declares no dead end; a hard reset fries a server for good. Every state the
+    solver finds hopeless is proven dead, and only those."""
+    sol = solved("sysadmin")
+    bs, ids = space_batch(sol)
+    dead = dead_end_mask(compile_relaxed(sol.task), bs)
+    assert dead.sum() > 100 and np.array_equal(dead, sol.prob[ids] == 0.0)
 
 
 def test_undeclared_dead_end_is_found_through_negative_preconditions() -> None:
