@@ -38,6 +38,7 @@ into numba's cache ahead of use (``relplan warmup``).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -118,13 +119,23 @@ def _csr(rows: list[tuple[int, ...]]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def compile_relaxed(
-    task: GroundTask, metric: str = "decisions", det: Determinisation | None = None
+    task: GroundTask,
+    metric: str = "decisions",
+    det: Determinisation | None = None,
+    negative: str = "compile",
 ) -> RelaxedTables:
     """The relaxation of ``task`` as :class:`RelaxedTables` for ``metric`` ("decisions",
-    "time" or "cost"; see the module docstring)."""
+    "time" or "cost"; see the module docstring). ``negative="ignore"`` drops the not-facts
+    from the operators' preconditions (negative preconditions ignored; negative goal
+    literals still count)."""
     w_dec, w_time = metric_weights(task, metric)
     det = det if det is not None else determinise(task)
+    if negative not in ("compile", "ignore"):
+        raise ValueError(f"negative must be 'compile' or 'ignore', not {negative!r}")
     ops = det.operators
+    if negative == "ignore":
+        lo, hi = task.n_facts, task.n_facts + len(det.negated)
+        ops = tuple(replace(op, pre=tuple(f for f in op.pre if not lo <= f < hi)) for op in ops)
     pre_ptr, pre = _csr([op.pre for op in ops])
     add_ptr, add = _csr([op.add for op in ops])
     users: list[list[int]] = [[] for _ in range(det.n_facts)]

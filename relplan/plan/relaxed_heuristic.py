@@ -112,32 +112,56 @@ def values_of(vp: ValueParams, h: np.ndarray, h_time: np.ndarray, steps: np.ndar
 class RelaxedHeuristic:
     """A delete-relaxation heuristic (``goal-count``, ``hmax``, ``hadd``, ``hff``) of kind
     "state". :meth:`costs` gives the raw cost-to-go in decisions, :meth:`dead_ends` the
-    rows h_max proves dead."""
+    rows h_max proves dead.
+
+    ``negative`` says how the estimate treats negative preconditions: "compile" (not-facts)
+    or "ignore". By default h_max compiles them (admissible, and more informed) and the
+    others ignore them (see docs/heuristics.md: a started activity makes its agent busy,
+    and with not-facts every later use of the agent pays the WAIT again, so progress looks
+    like regress); every heuristic takes its dead ends from h_max with not-facts."""
 
     kind: Literal["state", "action"] = "state"
 
-    def __init__(self, task: GroundTask, name: str):
+    def __init__(self, task: GroundTask, name: str, negative: str | None = None):
         if name not in KIND_CODES:
             raise ValueError(f"unknown relaxed heuristic {name!r}")
         self.name = name
         self.task = task
         self.code = KIND_CODES[name]
+        self.negative = negative or ("compile" if self.code == H_MAX else "ignore")
         det = determinise(task)
         self.determinisation = det
-        self.tables: RelaxedTables = compile_relaxed(task, "decisions", det)
+        self.tables: RelaxedTables = compile_relaxed(task, "decisions", det, self.negative)
+        self.dead_tables: RelaxedTables = (
+            self.tables
+            if self.negative == "compile" and self.code == H_MAX
+            else compile_relaxed(task, "decisions", det, "compile")
+        )
         o = task.options
-        # The time to the goal matters only if time costs something and anything takes time.
+        # The time to the goal matters only if time costs something and anything takes time
+        # (goal count has no notion of time: it counts literals).
+        timed = o.time_cost != 0 and det.has_durations and name != "goal-count"
         self.time_tables: RelaxedTables | None = (
-            compile_relaxed(task, "time", det) if o.time_cost != 0 and det.has_durations else None
+            compile_relaxed(task, "time", det, self.negative) if timed else None
         )
         self.params = value_params(task)
+
+    def _costs(self, facts: np.ndarray, timers: np.ndarray) -> np.ndarray:
+        """(B,) the estimate, inf where h_max (not-facts compiled) proves a dead end."""
+        h = relaxed_values(self.tables, facts, timers, self.code)
+        if self.dead_tables is not self.tables:
+            rows = np.flatnonzero(np.isfinite(h))
+            if len(rows):
+                hmax = relaxed_values(self.dead_tables, facts[rows], timers[rows], H_MAX)
+                h[rows[np.isinf(hmax)]] = np.inf
+        return h
 
     def costs(self, bs: BatchState) -> np.ndarray:
         """(B,) cost-to-go in decisions (inf: unreachable goal); done rows 0."""
         out = np.zeros(len(bs), dtype=np.float64)
         live = ~bs.done
         if live.any():
-            out[live] = relaxed_values(self.tables, bs.facts[live], bs.timers[live], self.code)
+            out[live] = self._costs(bs.facts[live], bs.timers[live])
         return out
 
     def time_costs(self, bs: BatchState) -> np.ndarray:
@@ -153,7 +177,7 @@ class RelaxedHeuristic:
         out = np.zeros(len(bs), dtype=bool)
         live = ~bs.done
         if live.any():
-            h = relaxed_values(self.tables, bs.facts[live], bs.timers[live], H_MAX)
+            h = relaxed_values(self.dead_tables, bs.facts[live], bs.timers[live], H_MAX)
             out[live] = np.isinf(h)
         return out
 
@@ -163,11 +187,14 @@ class RelaxedHeuristic:
         if len(live) == 0:
             return out
         facts, timers = bs.facts[live], bs.timers[live]
-        h = relaxed_values(self.tables, facts, timers, self.code)
+        h = self._costs(facts, timers)
+        h_time = np.zeros(len(live))
         if self.time_tables is not None:
-            h_time = relaxed_values(self.time_tables, facts, timers, self.code)
-        else:
-            h_time = np.zeros(len(live))
+            rows = np.flatnonzero(np.isfinite(h))
+            if len(rows):
+                h_time[rows] = relaxed_values(
+                    self.time_tables, facts[rows], timers[rows], self.code
+                )
         out[live] = values_of(self.params, h, h_time, bs.steps[live])
         return out
 
@@ -201,7 +228,7 @@ def check_applies(task: GroundTask, name: str, heuristic: RelaxedHeuristic) -> N
     timers = np.zeros(task.n_facts, dtype=np.float64)
     for f, dur in task.init_timers:
         timers[f] = dur
-    t = heuristic.tables
+    t = heuristic.dead_tables  # negative preconditions compiled: the sharpest test
     h = relaxed_values(t, start[None], timers[None], H_MAX)[0]
     if np.isinf(h):
         from relplan.plan.relaxation import explore, new_scratch, set_state

@@ -15,7 +15,12 @@ from relplan.plan.heuristic import (
     HeuristicRequest,
     make_heuristic,
 )
-from relplan.plan.relaxed_heuristic import RELAXED_HEURISTICS, ValueParams, value_of
+from relplan.plan.relaxed_heuristic import (
+    RELAXED_HEURISTICS,
+    RelaxedHeuristic,
+    ValueParams,
+    value_of,
+)
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
 
@@ -131,3 +136,43 @@ def test_unreachable_goal_is_a_clear_error() -> None:
     assert not task.goal_reachable
     with pytest.raises(HeuristicError, match="the goal can never hold"):
         make_heuristic("hmax", HeuristicRequest(task=task))
+
+
+def test_time_costs_enter_the_value_where_time_costs_something() -> None:
+    sol = solved("delivery-family/delivery-1x4x1")  # time_cost 0.5, activities take time
+    bs, _ = space_batch(sol)
+    applicable = np.ones((len(bs), sol.task.n_decisions), dtype=bool)
+    hff = make_heuristic("hff", HeuristicRequest(task=sol.task))
+    n = np.maximum(hff.costs(bs), 1.0)
+    t = hff.time_costs(bs)
+    live = np.isfinite(n)
+    assert np.all(t > 0) and live.sum() >= 20
+    values = hff.state_values(bs, applicable)
+    assert np.allclose(values[live], 100.0 - n[live] - 0.5 * t[live])
+    assert np.all(values[~live] == -100.0 - 40.0)  # the dead-end cost and 40 decisions left
+    # goal count counts literals, not time
+    gc = make_heuristic("goal-count", HeuristicRequest(task=sol.task))
+    assert np.all(gc.time_costs(bs) == 0.0)
+    g = np.maximum(gc.costs(bs), 1.0)
+    assert np.allclose(gc.state_values(bs, applicable)[live], 100.0 - g[live])
+
+
+def test_starting_an_activity_shows_as_progress() -> None:
+    """On delivery, loading a parcel is progress. With not-facts the van is then busy, and
+    every later use of it pays the WAIT again in h_add: the estimate goes up. The default
+    (negative preconditions ignored in the estimate, dead ends still from not-facts) sees
+    the load bring the goal closer."""
+    task = task_named("delivery")
+    start = R.reset(task, R.RngDraws(np.random.default_rng(0)))
+    load = task.decision_index("load V4 P6 S10")
+    after = R.step(task, start, load, R.RngDraws(np.random.default_rng(0))).state
+    bs = BatchState.from_states(task, [start, after])
+    default = make_heuristic("hadd", HeuristicRequest(task=task))
+    assert default.negative == "ignore"
+    h = default.costs(bs)
+    assert h[1] < h[0]
+    compiled = RelaxedHeuristic(task, "hadd", negative="compile").costs(bs)
+    assert compiled[1] > compiled[0]
+    assert make_heuristic("hmax", HeuristicRequest(task=task)).negative == "compile"
+    with pytest.raises(ValueError, match="negative must be"):
+        RelaxedHeuristic(task, "hadd", negative="drop")
