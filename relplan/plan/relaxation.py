@@ -19,7 +19,11 @@ after their remaining time). The costs are those of the metric the tables were c
 ``"decisions"`` (a decision or WAIT costs 1, world rules 0: the exact solver's
 ``min_decisions``), ``"time"`` (the time that passes: activity durations, and the remaining
 timer of an activity already running) or ``"cost"`` (``step_cost * decisions + time_cost *
-time``, the task's own step reward). Batched versions over a whole ``(B, F)`` batch are
+time``, the task's own step reward). ``compile_relaxed(task, negative="ignore")`` drops
+negative preconditions (the not-facts) from the operators; the registry's ``hadd``, ``hff``
+and ``goal-count`` estimate on such tables and take their dead ends from ``dead_end_one``
+on the default tables (see :mod:`relplan.plan.relaxed_heuristic` for why). Batched
+versions over a whole ``(B, F)`` batch are
 :func:`relaxed_values` (and :func:`dead_end_mask` over a ``BatchState``);
 :func:`relaxed_plan` returns h_FF's plan as operator indices in an order that can be
 replayed.
