@@ -22,3 +22,6 @@ def warmup_command() -> None:
         f"rollout kernel ready in {seconds:.1f} s (numba cache: {cache}, {entries} functions)",
         markup=False,
     )
+    from relplan.plan.thts import warmup as thts_warmup
+
+    out.print(f"thts tree search ready in {thts_warmup():.1f} s", markup=False)

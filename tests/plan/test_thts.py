@@ -236,3 +236,65 @@ def test_beats_random_on_toolbox(toolbox):
     thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 10, seed=2)
     rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=10, seed=2)
     assert thts.success_rate >= rnd.success_rate + 0.2
+
+
+class _Delegate:
+    """A relaxation heuristic hidden behind the plain protocol (so it goes through waves)."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.kind = inner, "delegate", "state"
+
+    def state_values(self, bs, applicable):
+        return self.inner.state_values(bs, applicable)
+
+    def action_values(self, bs, applicable):
+        raise NotImplementedError
+
+
+def _root_init(planner):
+    tree, root = planner.tree, planner.root
+    return {
+        int(tree.c_action[j]): float(tree.c_init[j])
+        for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])
+    }
+
+
+def test_relaxation_heuristics_run_compiled_with_the_same_values():
+    from pathlib import Path
+
+    from relplan.lang.load import load_file
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    domains = Path(__file__).resolve().parents[2] / "domains"
+    task = ground(load_file(domains / "sysadmin.rules").domain)
+    h = make_heuristic("hff", HeuristicRequest(task=task))
+    opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct")
+    inline = THTSPlanner(task, opts, h)
+    assert inline.heuristic is None and inline.rx.code[0] >= 0  # no waves: compiled
+    waved = THTSPlanner(task, opts, _Delegate(h))
+    assert waved.heuristic is not None and waved.rx.code[0] < 0
+    start = _start(task)
+    inline.plan(start, np.random.default_rng(0))
+    waved.plan(start, np.random.default_rng(0))
+    assert _root_init(inline) == _root_init(waved)
+
+
+def test_relaxation_dead_ends_are_labelled_solved():
+    from pathlib import Path
+
+    from relplan.lang.load import load_file
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+    from relplan.plan.thts.step import RUNNING
+
+    domains = Path(__file__).resolve().parents[2] / "domains"
+    task = ground(load_file(domains / "sysadmin.rules").domain)  # a dead end nobody declared
+    h = make_heuristic("hmax", HeuristicRequest(task=task))
+    planner = THTSPlanner(task, THTSOptions(rollouts=300, depth=0), h)
+    planner.plan(_start(task), np.random.default_rng(0))
+    tree, size = planner.tree, int(planner.tree.size[0])
+    labelled = tree.solved[:size] & (tree.flag[:size] == RUNNING) & (tree.cn0[:size] < 0)
+    assert labelled.any()  # live states proven dead by h_max = inf, never expanded
+    bs = planner.sim.reset(1, np.random.default_rng(0))
+    i = int(np.flatnonzero(labelled)[0])
+    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
+    assert h.dead_ends(bs)[0] and tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]

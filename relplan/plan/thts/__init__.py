@@ -27,3 +27,42 @@ from relplan.plan.thts.options import THTSOptions
 from relplan.plan.thts.planner import THTSPlanner
 
 __all__ = ["THTSOptions", "THTSPlanner"]
+
+
+def warmup() -> float:
+    """Compile the search (or load it from numba's cache) on a small task, for every path it
+    has (mean and MaxUCT backups, rollout leaves, heuristic leaves and initialisation);
+    returns the seconds it took. ``relplan warmup`` calls it. Without numba: 0.0."""
+    import time
+
+    import numpy as np
+
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+    from relplan.plan.protocol import make_simulator_for
+    from relplan.sim.kernel import _WARMUP_RULES, HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        return 0.0
+    start = time.perf_counter()
+    result = load_text(_WARMUP_RULES, name="<warmup>")
+    assert result.domain is not None, [d.headline() for d in result.diagnostics]
+    task = ground(result.domain)
+
+    class _Zero:
+        name, kind = "zero", "state"
+
+        def state_values(self, bs, applicable):
+            return np.zeros(len(bs))
+
+        def action_values(self, bs, applicable):
+            raise NotImplementedError
+
+    row = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    for opts, h in (
+        (THTSOptions(rollouts=8), None),
+        (THTSOptions(rollouts=8, backup="maxuct", depth=2), _Zero()),
+        (THTSOptions(rollouts=8, backup="maxuct", init="heuristic"), _Zero()),
+    ):
+        THTSPlanner(task, opts, h).plan(row, np.random.default_rng(0))
+    return time.perf_counter() - start

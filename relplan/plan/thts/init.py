@@ -13,6 +13,9 @@ every decision is tried once before UCB1 compares them, as in ``uct``).
 
 from __future__ import annotations
 
+import numpy as np
+
+from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
 from relplan.plan.thts.tree import add_chance_nodes
 from relplan.sim.kernel import njit
@@ -25,7 +28,7 @@ OK = 0
 CHAINING = 2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult):  # pragma: no cover
     """Queue row ``b``'s state for the heuristic: value = base + mult · V̂(state)."""
     e = wv.n_e[0]
@@ -42,8 +45,9 @@ def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult): 
 
 
 @njit(cache=True, nogil=True)
-def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch):  # pragma: no cover
-    """Expand ``node`` and queue one sampled successor per decision for the heuristic."""
+def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch, rx):  # pragma: no cover
+    """Expand ``node`` and value one sampled successor per decision: with the compiled
+    relaxation heuristic ``rx`` at once, else queued for the Python heuristic."""
     c = applicable_row(kt, tree.facts, node, wv.app)
     if c == 0:
         tree.flag[node] = STUCK
@@ -62,7 +66,10 @@ def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch):  # pra
         tree.c_det[j] = 0 if rnd else 1
         tree.c_init_n[j] = init_visits
         tree.c_init[j] = r
-        if flag == RUNNING:
+        if flag == RUNNING and rx.code[0] >= 0:
+            hv, _ = relaxed_value(rx, rf, rt, 1, tree.steps[node] + 1)
+            tree.c_init[j] = r + kt.gamma * hv
+        elif flag == RUNNING:
             push_entry(
                 wv,
                 rf,
@@ -76,6 +83,12 @@ def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch):  # pra
                 r,
                 kt.gamma,
             )
+    if rx.code[0] >= 0:  # valued already: the node's value is its best decision's
+        best = -np.inf
+        for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+            best = max(best, tree.c_init[j])
+        tree.v[node] = best
+        return OK
     tree.pending[node] = True
     p = wv.n_pend[0]
     wv.pend[p] = node

@@ -19,6 +19,7 @@ from relplan.plan.heuristic import Heuristic
 from relplan.plan.mc import rollout_task
 from relplan.plan.protocol import Decision, argmax_ties, as_row, make_simulator_for
 from relplan.plan.thts import search as S
+from relplan.plan.thts.compiled_h import no_relaxed, relaxed_for
 from relplan.plan.thts.options import THTSOptions
 from relplan.plan.thts.select import MAXUCT, MC
 from relplan.plan.thts.step import make_scratch
@@ -61,8 +62,13 @@ class THTSPlanner:
             raise ValueError("thts needs the fast engine's tables (the reference cannot serve it)")
         self.sim = sim
         self.kt = RolloutKernel(sim).kt
-        # the heuristic is asked only where a value is wanted: truncated leaves or init
-        self.heuristic = heuristic if (opts.depth is not None or opts.init == "heuristic") else None
+        # a relaxation heuristic runs inside the compiled search (values and dead-end
+        # labels); any other is asked, once per wave, where a value is wanted: truncated
+        # leaves or initialisation
+        rx = relaxed_for(heuristic)
+        self.rx = rx if rx is not None else no_relaxed()
+        wanted = opts.depth is not None or opts.init == "heuristic"
+        self.heuristic = heuristic if (rx is None and wanted) else None
         self.gamma = float(task.options.discount)
         self.par = np.zeros(7)
         self.par[S.P_BACKUP] = MAXUCT if opts.backup == "maxuct" else MC
@@ -165,6 +171,7 @@ class THTSPlanner:
                     pcg,
                     jumps,
                     self.scratch,
+                    self.rx,
                 )
             else:
                 k, status = S.descend_wave(
@@ -178,6 +185,7 @@ class THTSPlanner:
                     pcg,
                     jumps,
                     self.scratch,
+                    self.rx,
                 )
                 S.finish_wave(self.tree, self.kt, k, self.wv, self._values(), self.par)
             done += int(k)

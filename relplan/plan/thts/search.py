@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.backup import backup_trial
+from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
@@ -94,7 +95,7 @@ def make_wave(n_facts: int, n_decisions: int, width: int, horizon: int, entries:
 
 
 @njit(cache=True, nogil=True)
-def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
     """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued)."""
     D = kt.n_decisions
     init = int(par[P_INIT]) == INIT_HEURISTIC
@@ -114,7 +115,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch):  # pragma: no
             break
         if tree.cn0[node] < 0:
             if init:
-                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch)
+                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
                 if status != OK:
                     return status
                 break
@@ -152,17 +153,31 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch):  # pragma: no
         node = child
         if flag != RUNNING:
             break
+        depth = int(par[P_DEPTH])
+        hv = 0.0
+        if rx.code[0] >= 0:  # the compiled relaxation: dead-end label, or the leaf's value
+            hv, dead = relaxed_value(rx, rf, rt, 0, steps)
+            if dead:
+                tree.solved[node] = True
+                tree.v[node] = hv
+                break
+            if depth == 0 and not init:
+                wv.use_node[i] = False
+                wv.val[i] = hv
+                break
         if init:
-            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch)
+            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
             if status != OK:
                 return status
             break
-        depth = int(par[P_DEPTH])
         g, disc, rflag, taken, elapsed, last = random_rollout(
             kt, rf, rt, 0, steps, depth, rng, pcg, jumps, scratch, wv.app
         )
         if rflag < 0:
             return CHAINING
+        if rflag == RUNNING and rx.code[0] >= 0:
+            tail, _ = relaxed_value(rx, rf, rt, 0, steps + taken)
+            g += disc * tail
         wv.use_node[i] = False
         wv.val[i] = g
         if rflag == RUNNING and par[P_HAS_H] > 0:
@@ -186,12 +201,12 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch):  # pragma: no
 
 
 @njit(cache=True, nogil=True)
-def descend_wave(tree, kt, root, w, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+def descend_wave(tree, kt, root, w, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
     """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
     wv.n_e[0] = 0
     wv.n_pend[0] = 0
     for i in range(w):
-        status = descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch)
+        status = descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx)
         if status != OK:
             return i, status
         if tree.solved[root]:
@@ -234,14 +249,14 @@ def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def run_trials(tree, kt, root, n, w, wv, par, rng, pcg, jumps, scratch):  # pragma: no cover
+def run_trials(tree, kt, root, n, w, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
     """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
     truncated rollouts). Returns (trials done, status); stops early once the root is solved."""
     values = np.zeros(1)
     done = 0
     while done < n and not tree.solved[root]:
         m = min(w, n - done)
-        k, status = descend_wave(tree, kt, root, m, wv, par, rng, pcg, jumps, scratch)
+        k, status = descend_wave(tree, kt, root, m, wv, par, rng, pcg, jumps, scratch, rx)
         finish_wave(tree, kt, k, wv, values, par)
         done += k
         if status != OK:

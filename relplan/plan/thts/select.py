@@ -45,7 +45,7 @@ def q_estimate(tree, j, backup, prior):  # pragma: no cover - compiled
     return prior
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def ucb1(tree, node, exploration, backup, skip_solved, rng, pcg):  # pragma: no cover
     """The chance node a trial takes from decision node ``node``."""
     c0 = tree.cn0[node]

@@ -16,16 +16,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.sim.kernel import (
-    _apply_decision,
-    _chain,
-    _cond,
-    _draw,
-    _holds,
-    _outcome,
-    _wait,
-    njit,
+from relplan.sim import kernel as K
+from relplan.sim.kernel import _cond, _draw, _holds, _outcome, njit
+
+# The kernel's own per-row functions, compiled *inline* into the search: a call of a
+# compiled function that takes the task's tuple of ~45 arrays costs a reference count per
+# array and call, which doubled the cost of a simulated step. Same code, same semantics.
+_chain = njit(nogil=True, inline="always")(getattr(K._chain, "py_func", K._chain))
+_apply_decision = njit(nogil=True, inline="always")(
+    getattr(K._apply_decision, "py_func", K._apply_decision)
 )
+_wait = njit(nogil=True, inline="always")(getattr(K._wait, "py_func", K._wait))
 
 # End flags of a state (a node's ``flags``); 0 = running
 RUNNING = 0
@@ -53,7 +54,7 @@ def make_scratch(kt):  # pragma: no cover - compiled
     return work, live, fire_e, fire_n, bpos, bf, bt, last_round, hits
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def applicable_row(kt, facts, b, out):  # pragma: no cover - compiled
     """Fill ``out`` (D,) with the decisions applicable in row ``b``; return how many."""
     c = 0
@@ -65,7 +66,7 @@ def applicable_row(kt, facts, b, out):  # pragma: no cover - compiled
     return c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def step_row(kt, facts, timers, b, steps, d, rng, pcg, jumps, scratch):  # pragma: no cover
     """Decision ``d`` on row ``b`` (``steps`` decisions taken before it), then chaining.
 
@@ -122,7 +123,7 @@ def step_row(kt, facts, timers, b, steps, d, rng, pcg, jumps, scratch):  # pragm
     return rew, flag, duration, random
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def random_rollout(
     kt, facts, timers, b, steps, depth, rng, pcg, jumps, scratch, app
 ):  # pragma: no cover - compiled

@@ -187,7 +187,7 @@ def state_hash(facts, timers, b):  # pragma: no cover - compiled
     return h
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def same_state(tree, node, facts, timers, b):  # pragma: no cover - compiled
     for f in range(facts.shape[1]):
         if tree.facts[node, f] != facts[b, f] or tree.timers[node, f] != timers[b, f]:
@@ -195,7 +195,7 @@ def same_state(tree, node, facts, timers, b):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def find_child(tree, cn, h, facts, timers, b):  # pragma: no cover - compiled
     """The child of chance node ``cn`` holding row ``b``'s state, or -1."""
     ch = tree.c_child[cn]
@@ -206,7 +206,7 @@ def find_child(tree, cn, h, facts, timers, b):  # pragma: no cover - compiled
     return -1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no cover
     """A new decision node for row ``b``'s state (unexpanded, unlinked); its index."""
     i = tree.size[0]
@@ -230,7 +230,7 @@ def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no 
     return i
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def add_chance_nodes(tree, node, app):  # pragma: no cover - compiled
     """Expand ``node``: one chance node per applicable decision (``app``: (D,) bool)."""
     c0 = tree.size[1]

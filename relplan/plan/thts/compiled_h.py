@@ -1,0 +1,82 @@
+"""The relaxation heuristics (``goal-count``, ``hmax``, ``hadd``, ``hff``) called from the
+compiled search itself, without a round trip to Python per wave.
+
+When the planner's heuristic is a :class:`~relplan.plan.relaxed_heuristic.RelaxedHeuristic`,
+the search evaluates it inline (on its decision tables, and on its time tables when time
+costs something) with :func:`relplan.plan.relaxation.evaluate_in` and converts the
+cost-to-go into a value with :func:`relplan.plan.relaxed_heuristic.value_of` (the same
+functions and the same numbers as the heuristic's ``state_values``). ``h = inf`` (the
+relaxation cannot reach the goal) proves a dead end: a new decision node whose state has
+it is labelled solved with the dead-end value, and no trial simulates under it again.
+
+Other heuristics (learned ridge models, the exact table, plugins) go through the Python
+protocol once per wave (:mod:`.search`). :class:`Relaxed` bundles the arguments; without
+a relaxed heuristic the search gets :func:`no_relaxed`'s stand-in of the same types
+(``code < 0``: not used).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import NamedTuple
+
+import numpy as np
+
+from relplan.ground.task import GroundTask
+from relplan.plan.relaxation import RelaxedTables, Scratch, evaluate_in, new_scratch
+from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
+from relplan.sim.kernel import njit
+
+
+class Relaxed(NamedTuple):
+    tables: RelaxedTables
+    scratch: Scratch
+    time_tables: RelaxedTables  # the "time" metric's (the stand-in when unused)
+    time_scratch: Scratch
+    params: ValueParams
+    code: np.ndarray  # (1,) int64: relaxation.GOAL_COUNT / H_MAX / H_ADD / H_FF; -1 none
+    timed: np.ndarray  # (1,) bool: the time tables count
+
+
+def relaxed_for(heuristic: object) -> Relaxed | None:
+    """The compiled form of ``heuristic`` when it has one (see the module docstring)."""
+    if not isinstance(heuristic, RelaxedHeuristic):
+        return None
+    t = heuristic.tables
+    tt = heuristic.time_tables if heuristic.time_tables is not None else t
+    return Relaxed(
+        t,
+        new_scratch(t),
+        tt,
+        new_scratch(tt),
+        heuristic.params,
+        np.array([heuristic.code]),
+        np.array([heuristic.time_tables is not None]),
+    )
+
+
+@lru_cache(maxsize=1)
+def _stand_in() -> tuple[RelaxedTables, ValueParams]:
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+    from relplan.plan.relaxation import compile_relaxed
+    from relplan.sim.kernel import _WARMUP_RULES
+
+    task: GroundTask = ground(load_text(_WARMUP_RULES, name="<stand-in>").domain)
+    return compile_relaxed(task), value_params(task)
+
+
+def no_relaxed() -> Relaxed:
+    tables, params = _stand_in()
+    sc = new_scratch(tables)
+    return Relaxed(tables, sc, tables, sc, params, np.array([-1]), np.array([False]))
+
+
+@njit(cache=True, nogil=True)
+def relaxed_value(rx, facts, timers, b, steps):  # pragma: no cover - compiled
+    """(value, dead): the heuristic's value of row ``b`` and whether h = inf there."""
+    h = evaluate_in(rx.tables, rx.scratch, facts[b], timers[b], rx.code[0])
+    h_time = 0.0
+    if rx.timed[0] and np.isfinite(h):
+        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts[b], timers[b], rx.code[0])
+    return value_of(rx.params, h, h_time, steps), np.isinf(h)
