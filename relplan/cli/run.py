@@ -13,6 +13,7 @@ import typer
 from relplan.cli.app import app, err, fail, out
 from relplan.cli.common import Format, ground_or_exit
 from relplan.ground.task import GroundTask
+from relplan.plan.defaults import DEFAULT
 from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
 from relplan.plan.protocol import Decision, Planner, make_simulator_for
@@ -59,10 +60,20 @@ def run(
     file: Path = typer.Argument(
         ..., help="The rules file (domain) to plan in.", show_default=False
     ),
-    planner: PlannerName = typer.Option(
-        PlannerName.mc, "--planner", help="mc, uct, thts or random."
+    planner: PlannerName | None = typer.Option(
+        None,
+        "--planner",
+        help="mc, uct, thts or random (default: relplan's default planner, see "
+        "docs/planners.md; --planner mc is the thesis's planner with the thesis's options).",
+        show_default=False,
     ),
-    rollouts: int = typer.Option(100, "--rollouts", "-n", help="Rollouts (simulations) per step."),
+    rollouts: int | None = typer.Option(
+        None,
+        "--rollouts",
+        "-n",
+        help="Rollouts (simulations) per step [default: 100].",
+        show_default=False,
+    ),
     time_limit: float | None = typer.Option(
         None,
         "--time-limit",
@@ -74,10 +85,12 @@ def run(
         help="Truncate rollouts after k decisions and add the heuristic's value "
         "(default: full rollouts; 5 for mc / 0 for uct when a heuristic is named).",
     ),
-    heuristic: str = typer.Option(
-        "none",
+    heuristic: str | None = typer.Option(
+        None,
         "--heuristic",
-        help="Heuristic name (none, exact, goal-count, hmax, hadd, hff, ridge-F, ...).",
+        help="Heuristic name (none, exact, goal-count, hmax, hadd, hff, ridge-F, ...) "
+        "[default: none; the default planner's own heuristic without --planner].",
+        show_default=False,
     ),
     model: Path | None = typer.Option(None, "--model", help="Model file for a learned heuristic."),
     data: Path | None = typer.Option(None, "--data", help="Training data for a learned heuristic."),
@@ -91,10 +104,11 @@ def run(
         "the default) or maxuct (partial Bellman).",
         show_default=False,
     ),
-    first_action: FirstAction = typer.Option(
-        FirstAction.random,
+    first_action: FirstAction | None = typer.Option(
+        None,
         "--first-action",
-        help="mc: random (thesis) or round-robin first actions.",
+        help="mc: random (thesis, the default) or round-robin first actions.",
+        show_default=False,
     ),
     rollout_dead_ends: bool = typer.Option(
         True,
@@ -120,10 +134,12 @@ def run(
         help="uct, thts: simulations run as one batch (default: sqrt of --rollouts; "
         "thts: 1 without a heuristic).",
     ),
-    init: Init = typer.Option(
-        Init.none,
+    init: Init | None = typer.Option(
+        None,
         "--init",
-        help="thts: initialise new nodes' decisions from the heuristic (PROST) or not.",
+        help="thts: initialise new nodes' decisions from the heuristic (PROST) or not "
+        "[default: none].",
+        show_default=False,
     ),
     init_visits: int = typer.Option(
         1, "--init-visits", help="thts: weight of the heuristic initialisation, in visits."
@@ -144,6 +160,29 @@ def run(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or notes."),
 ) -> None:
     """Run EPISODES episodes of a planner; print success rate, steps, dead ends, return and time."""
+    default = planner is None
+    own_heuristic = heuristic is None
+    if default:
+        # relplan's default planner: its options, under any the user gave
+        s = DEFAULT
+        planner = PlannerName(s.planner)
+        if heuristic is None:
+            heuristic = s.heuristic
+            depth = s.depth if depth is None else depth
+        if backup is None and s.backup is not None:
+            backup = Backup(s.backup)
+        if first_action is None:
+            first_action = FirstAction(s.first_action)
+        if rollout_horizon is None and s.rollout_horizon is not None:
+            rollout_horizon = str(s.rollout_horizon)
+        if init is None:
+            init = Init(s.init)
+        if rollouts is None:
+            rollouts = s.rollouts
+    rollouts = 100 if rollouts is None else rollouts
+    heuristic = "none" if heuristic is None else heuristic
+    first_action = FirstAction.random if first_action is None else first_action
+    init = Init.none if init is None else init
     if episodes < 1:
         raise fail(f"--episodes must be at least 1 (got {episodes})")
     if rollouts < 1 and planner is not PlannerName.random:
@@ -182,7 +221,16 @@ def run(
         try:
             h = make_heuristic(heuristic, request)
         except HeuristicError as exc:
-            raise fail(exc.message, exc.hint or "") from None
+            if not (default and own_heuristic):
+                raise fail(exc.message, exc.hint or "") from None
+            # the default planner's heuristic does not apply here: plan without it
+            if not quiet:
+                err.print(
+                    f"note: the default heuristic {heuristic} does not apply to this task "
+                    f"({exc.message}); planning without a heuristic",
+                    markup=False,
+                )
+            h, heuristic, depth, init = None, "none", None, Init.none
     try:
         the_planner = _make_planner(
             task,
@@ -244,6 +292,8 @@ def run(
             "domain": task.name,
             "domain_hash": task.domain_hash,
             "planner": planner.value,
+            "default_planner": default,
+            "backup": None if backup is None else backup.value,
             "rollouts": rollouts,
             "time_limit": time_limit,
             "depth": depth,
@@ -253,7 +303,13 @@ def run(
         out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
         return
     budget = f"{rollouts} rollouts/step" if time_limit is None else f"{time_limit:g} s/step"
-    _print_summary(task, planner.value, budget, depth, heuristic, summary)
+    label = planner.value
+    if default:
+        label = f"default planner ({planner.value}"
+        label += "" if backup is None else f", backup {backup.value}"
+        label += "" if init is Init.none else f", init {init.value}"
+        label += ")"
+    _print_summary(task, label, budget, depth, heuristic, summary)
 
 
 def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:

@@ -1,0 +1,125 @@
+"""The default planner against the exact optimum on many small random tasks.
+
+    python benchmarks/bench_random_tasks.py                 # 32 tasks, 100 episodes each
+    python benchmarks/bench_random_tasks.py --tasks 8 --episodes 30 --setting mc
+    python benchmarks/bench_random_tasks.py --json out.json --markdown out.md
+
+The tasks are ``relplan.gen.random_tasks.solvable_tasks(--tasks, --seed)``: random tasks
+the exact solver solves within their horizon, with an optimal success probability P* of
+at least 0.5. On each, ``--episodes`` episodes of the planner setting (``default``:
+``relplan run FILE``'s default, :data:`relplan.plan.defaults.DEFAULT`; ``mc``: the thesis's
+planner; ``mc-mean``, ``thts``) run with seed 0, and the ratio success / P* is reported per
+task with its standard error sqrt(s (1 - s) / n) / P*, then the distribution over tasks:
+mean, worst, quartiles, and how many reach 95 % and 80 % of P*. The success rate of a
+finite number of episodes is noisy: with 100 episodes and P* = 0.7 one standard error of
+the ratio is about 0.065 for a planner as good as the optimum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from relplan.gen.random_tasks import solvable_tasks
+from relplan.ground import ground
+from relplan.lang import load_text
+from relplan.plan.defaults import DEFAULT, PlannerSetting, build_planner
+from relplan.plan.episode import run_episodes
+from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_suite import cpu_name  # noqa: E402
+
+SETTINGS: dict[str, PlannerSetting] = {
+    "default": DEFAULT,
+    "mc": PlannerSetting("mc"),
+    "mc-mean": PlannerSetting(
+        "mc", backup="mean", first_action="round-robin", rollout_horizon="remaining"
+    ),
+    "thts": PlannerSetting("thts", backup="maxuct"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    p.add_argument("--tasks", type=int, default=32)
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0, help="first task seed")
+    p.add_argument("--setting", choices=list(SETTINGS), default="default")
+    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--markdown", type=Path, default=None)
+    args = p.parse_args(argv)
+    setting = SETTINGS[args.setting]
+    print(f"CPU: {cpu_name()}; setting {args.setting}: {setting.describe()}", flush=True)
+    rows = []
+    t_start = time.perf_counter()
+    for st in solvable_tasks(args.tasks, args.seed):
+        domain = load_text(st.text, name=f"random-{st.seed}.rules").domain
+        assert domain is not None
+        task = ground(domain)
+        h = None
+        if setting.heuristic != "none":
+            h = make_heuristic(setting.heuristic, HeuristicRequest(task=task, quiet=True))
+        planner = build_planner(task, setting, h)
+        summary = run_episodes(task, planner, args.episodes, seed=0)
+        s, n, ps = summary.success_rate, summary.n, st.success_probability
+        row = {
+            "seed": st.seed,
+            "states": st.states,
+            "p_star": ps,
+            "success": s,
+            "ratio": s / ps,
+            "se": math.sqrt(s * (1 - s) / n) / ps,
+            "ms_per_decision": 1000 * summary.seconds_per_decision,
+        }
+        rows.append(row)
+        print(
+            f"task {st.seed:4d}: {st.states:5d} states, P* = {ps:.3f}, success {s:.2f}, "
+            f"ratio {row['ratio']:.3f} ± {row['se']:.3f}, {row['ms_per_decision']:.1f} ms/decision",
+            flush=True,
+        )
+    ratios = np.array([r["ratio"] for r in rows])
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    worst = min(rows, key=lambda r: r["ratio"])
+    summary_text = (
+        f"{len(rows)} random tasks ({min(r['states'] for r in rows)}-"
+        f"{max(r['states'] for r in rows)} states, P* {min(r['p_star'] for r in rows):.2f}-"
+        f"{max(r['p_star'] for r in rows):.2f}), {args.episodes} episodes each, setting "
+        f"{args.setting} ({setting.describe()}):\n"
+        f"success / P*: mean {ratios.mean():.3f}, worst {ratios.min():.3f} (task "
+        f"{worst['seed']}, ± {worst['se']:.3f}), quartiles {q1:.3f} / {med:.3f} / {q3:.3f}; "
+        f"{int((ratios >= 0.95).sum())} of {len(rows)} reach 95 % of P*, "
+        f"{int((ratios >= 0.8).sum())} reach 80 %; "
+        f"{time.perf_counter() - t_start:.0f} s wall"
+    )
+    print(summary_text, flush=True)
+    if args.json is not None:
+        tmp = args.json.with_name(f".{args.json.name}.tmp")
+        tmp.write_text(json.dumps({"setting": args.setting, "tasks": rows}, indent=1))
+        tmp.replace(args.json)
+    if args.markdown is not None:
+        lines = [
+            summary_text.replace("\n", " "),
+            "",
+            "| task | states | P* | success | success / P* | ms / decision |",
+            "| ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for r in rows:
+            lines.append(
+                f"| {r['seed']} | {r['states']} | {r['p_star']:.3f} | {r['success']:.2f} "
+                f"| {r['ratio']:.3f} ± {r['se']:.3f} | {r['ms_per_decision']:.1f} |"
+            )
+        tmp = args.markdown.with_name(f".{args.markdown.name}.tmp")
+        tmp.write_text("\n".join(lines) + "\n")
+        tmp.replace(args.markdown)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""Planner settings by value, and the default setting of ``relplan run FILE``.
+
+A :class:`PlannerSetting` names a planner (``mc``, ``uct``, ``thts``, ``random``) and its
+options; :func:`build_planner` makes the planner for a task. :data:`DEFAULT` is what
+``relplan run FILE`` runs when no planner option is given, chosen by measurement on the
+benchmark suite and the random tasks (``benchmarks/bench_suite.py``,
+``benchmarks/bench_random_tasks.py``; the figures and the reasons are in docs/planners.md).
+``relplan run FILE --planner mc`` is the thesis's planner with the thesis's options, not
+this default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+from relplan.ground.task import GroundTask
+from relplan.plan.heuristic import Heuristic
+from relplan.plan.protocol import Planner
+
+PlannerName = Literal["mc", "uct", "thts", "random"]
+
+# A heuristic named without a depth: mc truncates its rollouts after 5 decisions (the
+# thesis's best setting); uct and thts value new leaves with the heuristic itself.
+DEFAULT_DEPTH: dict[str, int] = {"mc": 5, "uct": 0, "thts": 0}
+
+
+@dataclass(frozen=True)
+class PlannerSetting:
+    """A planner and its options (None: the planner's own default)."""
+
+    planner: PlannerName = "mc"
+    rollouts: int = 100
+    depth: int | None = None
+    heuristic: str = "none"
+    backup: str | None = None  # mc: max (thesis) / mean; thts: mc / maxuct
+    first_action: Literal["random", "round-robin"] = "random"  # mc
+    rollout_horizon: int | Literal["remaining"] | None = None  # mc
+    rollout_dead_ends: bool = True
+    exploration: float = 1.0  # uct, thts
+    wave: int | None = None  # uct, thts
+    init: Literal["none", "heuristic"] = "none"  # thts
+    init_visits: int = 1  # thts
+
+    def with_heuristic(self, name: str, depth: int | None = None) -> PlannerSetting:
+        """The same setting with heuristic ``name`` (at ``depth``, or the setting's own
+        depth, or the planner's default depth for a heuristic)."""
+        if depth is None:
+            depth = self.depth if self.depth is not None else DEFAULT_DEPTH.get(self.planner)
+        return dataclasses.replace(self, heuristic=name, depth=depth)
+
+    def describe(self) -> str:
+        """One line for reports: ``mc, 100 rollouts/step, backup mean, ...``."""
+        if self.planner == "random":
+            return "random"
+        parts = [self.planner, f"{self.rollouts} rollouts/step"]
+        for name in ("backup", "first_action", "rollout_horizon", "depth"):
+            value = getattr(self, name)
+            if value is not None and not (name == "first_action" and value == "random"):
+                parts.append(f"{name.replace('_', '-')} {value}")
+        if self.heuristic != "none":
+            parts.append(f"heuristic {self.heuristic}")
+        if self.init != "none":
+            parts.append(f"init {self.init}")
+        return ", ".join(parts)
+
+
+def build_planner(
+    task: GroundTask,
+    setting: PlannerSetting,
+    heuristic: Heuristic | None = None,
+    engine: str = "auto",
+) -> Planner:
+    """The planner ``setting`` describes, for ``task``. ``heuristic`` is the heuristic
+    object for ``setting.heuristic`` (None for ``none``). Bad options raise ValueError."""
+    s = setting
+    if s.planner == "random":
+        from relplan.plan.random_policy import RandomPlanner
+
+        return RandomPlanner(task, engine=engine)
+    if s.planner == "mc":
+        from relplan.plan.mc import MCOptions, MCPlanner
+
+        opts = MCOptions(
+            rollouts=s.rollouts,
+            depth=s.depth,
+            rollout_dead_ends=s.rollout_dead_ends,
+            backup=s.backup or "max",  # type: ignore[arg-type]
+            first_action=s.first_action,
+            rollout_horizon=s.rollout_horizon,
+        )
+        return MCPlanner(task, opts, heuristic, engine=engine)
+    if s.planner == "uct":
+        from relplan.plan.uct import UCTOptions, UCTPlanner
+
+        opts_u = UCTOptions(
+            rollouts=s.rollouts,
+            depth=s.depth,
+            rollout_dead_ends=s.rollout_dead_ends,
+            exploration=s.exploration,
+            wave=s.wave,
+        )
+        return UCTPlanner(task, opts_u, heuristic, engine=engine)
+    if s.planner == "thts":
+        from relplan.plan.thts import THTSOptions, THTSPlanner
+
+        opts_t = THTSOptions(
+            rollouts=s.rollouts,
+            backup=s.backup or "mc",  # type: ignore[arg-type]
+            exploration=s.exploration,
+            depth=s.depth,
+            init=s.init,
+            init_visits=s.init_visits,
+            wave=s.wave,
+            rollout_dead_ends=s.rollout_dead_ends,
+        )
+        return THTSPlanner(task, opts_t, heuristic, engine=engine)
+    raise ValueError(f"unknown planner {s.planner!r} (mc, uct, thts or random)")
+
+
+# The default of `relplan run FILE` (see docs/planners.md, "The default planner").
+DEFAULT = PlannerSetting(
+    "mc", backup="mean", first_action="round-robin", rollout_horizon="remaining"
+)
