@@ -22,6 +22,8 @@ Planner settings (``--planners``), all at N = 100 simulations per decision:
 - ``uct``: the Python UCT; with a heuristic, new leaves valued by it (depth 0);
 - ``thts``: the compiled THTS with MaxUCT backups; with a heuristic, new decision nodes
   initialised from it (PROST) and leaves valued by it;
+- ``thts-rollout``: the same, but leaves valued by a random rollout to the end of the
+  episode (the heuristic only initialises new decision nodes);
 - ``default``: what ``relplan run FILE`` runs with no planner options
   (:data:`relplan.plan.defaults.DEFAULT`); its heuristic column is the heuristic given on
   top of it.
@@ -33,6 +35,7 @@ only (the CPU is printed). Ratios to the exact optimum do not depend on the mach
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import platform
@@ -77,6 +80,10 @@ PLANNERS: dict[str, tuple[PlannerSetting, PlannerSetting]] = {
     "thts": (
         PlannerSetting("thts", backup="maxuct"),
         PlannerSetting("thts", backup="maxuct", init="heuristic", depth=0),
+    ),
+    "thts-rollout": (
+        PlannerSetting("thts", backup="maxuct"),
+        PlannerSetting("thts", backup="maxuct", init="heuristic"),
     ),
     "default": (DEFAULT, DEFAULT),
 }
@@ -138,7 +145,7 @@ def run_cell(
     if planner == "default":
         setting = DEFAULT if heuristic == "none" else DEFAULT.with_heuristic(heuristic)
     else:
-        setting = plain if heuristic == "none" else with_h.with_heuristic(heuristic)
+        setting = plain if heuristic == "none" else dataclasses.replace(with_h, heuristic=heuristic)
     try:
         h = None
         if setting.heuristic != "none" or setting.depth is not None:

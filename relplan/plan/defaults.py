@@ -120,6 +120,9 @@ def build_planner(
 
 
 # The default of `relplan run FILE` (see docs/planners.md, "The default planner").
+# THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
+# nodes initialised from h_FF on the all-outcomes determinisation (PROST's recipe) and
+# new leaves valued by it, 100 trials per decision.
 DEFAULT = PlannerSetting(
-    "mc", backup="mean", first_action="round-robin", rollout_horizon="remaining"
+    "thts", backup="maxuct", heuristic="hff", depth=0, init="heuristic", rollouts=100
 )

@@ -67,7 +67,7 @@ def test_text_report_and_trace() -> None:
 
 
 def test_json_trace_has_q_estimates() -> None:
-    report = _json([TOOLBOX, "--rollouts", "20", "--episodes", "1", "--trace"])
+    report = _json([TOOLBOX, "--planner", "mc", "--rollouts", "20", "--episodes", "1", "--trace"])
     trace = report["episodes"][0]["trace"]
     assert len(trace) == report["episodes"][0]["steps"]
     first = trace[0]
@@ -91,7 +91,7 @@ def test_exact_heuristic_run() -> None:
     [
         (["--heuristic", "nonesuch"], "unknown heuristic 'nonesuch'"),
         (["--heuristic", "ridge-F", "--model", "/nonexistent/model.npz"], "no such model"),
-        (["--depth", "0"], "depth must be at least 1"),
+        (["--planner", "mc", "--depth", "0"], "depth must be at least 1"),
         (["--planner", "uct", "--thesis-terminal"], "--thesis-terminal is an mc option"),
         (["--episodes", "0"], "--episodes must be at least 1"),
         (["--rollouts", "0"], "--rollouts must be at least 1"),
@@ -153,7 +153,9 @@ start { }
 
 
 def test_relaxed_heuristic_run() -> None:
-    report = _json([TOOLBOX, "--heuristic", "hff", "--rollouts", "20", "--episodes", "2"])
+    report = _json(
+        [TOOLBOX, "--planner", "mc", "--heuristic", "hff", "--rollouts", "20", "--episodes", "2"]
+    )
     assert report["heuristic"] == "hff" and report["depth"] == 5
     assert report["success_rate"] == 1.0
 
@@ -171,3 +173,57 @@ def test_heuristic_that_does_not_apply_is_a_clear_error(tmp_path: Path) -> None:
     )
     assert "give the task a goal { ... }, or use --heuristic none" in result.output
     assert "Traceback" not in result.output
+
+
+def test_no_planner_option_runs_the_default_planner() -> None:
+    from relplan.plan.defaults import DEFAULT
+
+    report = _json([TOOLBOX, "--episodes", "2", "--rollouts", "20"])
+    assert report["default_planner"] is True
+    assert report["planner"] == DEFAULT.planner and report["backup"] == DEFAULT.backup
+    assert report["heuristic"] == DEFAULT.heuristic and report["depth"] == DEFAULT.depth
+    # the same as naming every option of the default
+    explicit = [TOOLBOX, "--episodes", "2", "--rollouts", "20", "--planner", DEFAULT.planner]
+    explicit += ["--backup", DEFAULT.backup] if DEFAULT.backup else []
+    if DEFAULT.heuristic != "none":
+        explicit += ["--heuristic", DEFAULT.heuristic, "--depth", str(DEFAULT.depth)]
+    if DEFAULT.planner == "mc":
+        explicit += ["--first-action", DEFAULT.first_action]
+        if DEFAULT.rollout_horizon is not None:
+            explicit += ["--rollout-horizon", str(DEFAULT.rollout_horizon)]
+    if DEFAULT.init != "none":
+        explicit += ["--init", DEFAULT.init]
+    named = _json(explicit)
+    assert named["default_planner"] is False
+    assert _without_seconds(named) | {"default_planner": True} == _without_seconds(report)
+
+
+def test_planner_mc_is_the_thesis_planner() -> None:
+    args = [TOOLBOX, "--planner", "mc", "--rollouts", "20", "--episodes", "2", "--seed", "3"]
+    report = _json(args)
+    assert report["default_planner"] is False and report["backup"] is None
+    thesis = _json([*args, "--backup", "max", "--first-action", "random"])
+    assert _without_seconds(thesis) | {"backup": None} == _without_seconds(report)
+
+
+def test_a_heuristic_on_top_of_the_default_planner() -> None:
+    report = _json([TOOLBOX, "--heuristic", "hadd", "--rollouts", "20", "--episodes", "1"])
+    assert report["default_planner"] is True and report["heuristic"] == "hadd"
+
+
+def test_default_heuristic_that_does_not_apply_falls_back(tmp_path: Path) -> None:
+    from relplan.plan.defaults import DEFAULT
+
+    if DEFAULT.heuristic == "none":
+        pytest.skip("the default planner uses no heuristic")
+    path = tmp_path / "nogoal.rules"
+    path.write_text(NO_GOAL)
+    result = runner.invoke(
+        app, ["run", str(path), "--episodes", "1", "--rollouts", "5"], catch_exceptions=False
+    )
+    assert result.exit_code == 0, result.output
+    assert (
+        f"note: the default heuristic {DEFAULT.heuristic} does not apply to this task "
+        f"(heuristic '{DEFAULT.heuristic}' does not apply to task 'nogoal': the task has no "
+        "goal literal, so there is no distance to estimate); planning without a heuristic"
+    ) in " ".join(result.output.split())
