@@ -45,6 +45,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from relplan.ground import GroundTask, ground
 from relplan.lang.load import load_file
 from relplan.plan.defaults import DEFAULT, PlannerSetting, build_planner
@@ -155,6 +157,9 @@ def run_cell(
     except (HeuristicError, ValueError) as exc:
         return Cell(path.stem, planner, heuristic, 0, 0, None, math.nan, math.nan, p_star, str(exc))
     sim = make_simulator_for(task)
+    # one decision first, untimed: compiling numba code (the kernel, thts) is not planning
+    the_planner.plan(sim.reset(1, np.random.default_rng(0)), np.random.default_rng(0))
+    the_planner.reset()
     results = []
     spent = 0.0
     for i in range(episodes):

@@ -121,8 +121,8 @@ def build_planner(
 
 # The default of `relplan run FILE` (see docs/planners.md, "The default planner").
 # THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
-# nodes initialised from h_FF on the all-outcomes determinisation (PROST's recipe) and
+# nodes initialised from h_add on the all-outcomes determinisation (PROST's recipe) and
 # new leaves valued by it, 100 trials per decision.
 DEFAULT = PlannerSetting(
-    "thts", backup="maxuct", heuristic="hff", depth=0, init="heuristic", rollouts=100
+    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=100
 )
