@@ -222,19 +222,22 @@ def figure(cells: list[Cell], stem: Path) -> None:
     domains = list(dict.fromkeys(c.domain for c in cells))
     settings = list(dict.fromkeys((c.planner, c.heuristic) for c in cells))
     grid = np.full((len(settings), len(domains)), np.nan)
+    counts = np.zeros_like(grid)
     for c in cells:
         if c.episodes:
+            counts[settings.index((c.planner, c.heuristic)), domains.index(c.domain)] = c.episodes
             value = c.ratio if c.ratio is not None else c.success
             grid[settings.index((c.planner, c.heuristic)), domains.index(c.domain)] = min(
                 value, 1.2
             )
-    fig, ax = plt.subplots(figsize=(1.2 * len(domains) + 3, 0.32 * len(settings) + 1.5))
+    fig, ax = plt.subplots(figsize=(1.2 * len(domains) + 3, 0.45 * len(settings) + 1.5))
     im = ax.imshow(grid, vmin=0, vmax=1.1, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(domains)), domains, rotation=30, ha="right")
     ax.set_yticks(range(len(settings)), [f"{p} / {h}" for p, h in settings])
     for (i, j), v in np.ndenumerate(grid):
         if np.isfinite(v):
-            ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7, color="w")
+            label = f"{v:.2f}\nn={int(counts[i, j])}"
+            ax.text(j, i, label, ha="center", va="center", fontsize=6.5, color="w")
     fig.colorbar(im, ax=ax, label="success / P* (success where P* is unknown)")
     ax.set_title("relplan suite: planner / heuristic against the optimum")
     fig.tight_layout()
