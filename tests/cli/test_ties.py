@@ -18,7 +18,7 @@ from relplan.plan.protocol import TIE_TOLERANCE
 TOOLBOX = str(DOMAINS / "toolbox.rules")
 # few rollouts that ignore dead ends: most steps see no rollout reach the goal, so every
 # tried action ties and the rule decides
-FEW = ["--rollouts", "8", "--no-rollout-dead-ends", "--seed", "2"]
+FEW = ["--planner", "mc", "--rollouts", "8", "--no-rollout-dead-ends", "--seed", "2"]
 
 
 def invoke(*args: str):
