@@ -298,3 +298,23 @@ def test_relaxation_dead_ends_are_labelled_solved():
     i = int(np.flatnonzero(labelled)[0])
     bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
     assert h.dead_ends(bs)[0] and tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]
+
+
+def test_a_reached_state_labelled_dead_still_gets_a_decision(toolbox):
+    planner = THTSPlanner(toolbox, THTSOptions(rollouts=5))
+    start = _start(toolbox)
+    planner.plan(start, np.random.default_rng(0))
+    tree, root = planner.tree, planner.root
+    leaves = [
+        ch
+        for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])
+        for ch in [tree.c_child[j]]
+        if ch >= 0 and tree.cn0[ch] < 0 and tree.flag[ch] == 0
+    ]
+    i = leaves[0]
+    tree.solved[i] = True  # as a dead-end label leaves it: solved, never expanded
+    bs = start.copy()
+    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
+    bs.last[0], bs.time[0] = tree.last[i], tree.time[i]
+    d = planner.plan(bs, np.random.default_rng(1))  # was: "no applicable decision"
+    assert d.applicable.any() and d.rollouts == 5

@@ -115,7 +115,9 @@ class THTSPlanner:
         steps = int(row.steps[0])
         if self.options.reuse and self.root >= 0:
             node = int(find_reached(self.tree, self.root, facts, timers, steps))
-            if node >= 0:
+            # a node labelled solved before it was ever expanded (a dead end the relaxation
+            # proved) has no decisions to recommend: the episode goes on, so start afresh
+            if node >= 0 and not (self.tree.solved[node] and self.tree.cn0[node] < 0):
                 self.tree, self.root = compact(self.tree, node)
                 return
         self.tree = make_tree(self.kt.n_facts)
