@@ -28,9 +28,11 @@ import numpy as np
 from relplan.ground.task import GroundTask
 from relplan.plan.exact import Solution
 from relplan.plan.heuristic import ExactHeuristic, Heuristic
-from relplan.plan.protocol import make_simulator_for, uniform_choice
+from relplan.plan.protocol import make_simulator_for
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
+from relplan.sim.kernel import kernel_for
+from relplan.sim.streams import CounterDraws, base_from, choose_kth, stream_keys
 
 
 @dataclass(frozen=True)
@@ -82,12 +84,17 @@ def rollout_leaves(
         raise ValueError("no states to start from")
     sim = make_simulator_for(task, engine)
     bs = BatchState.from_states(task, [s for s in states for _ in range(per_state)])
-    stuck = np.zeros(len(bs), dtype=bool)
+    keys = stream_keys(base_from(rng), len(bs))  # copy b's random walk: stream key b
+    kernel = kernel_for(sim) if engine in ("auto", "numba") else None
+    if kernel is not None and depth > 0:
+        kernel.run(bs, keys, None, depth, 0)  # a row with nothing applicable ends truncated
+        return bs.take(np.flatnonzero(~bs.done))
     for _ in range(depth):
         app = sim.applicable(bs)
-        stuck |= ~app.any(axis=1) & ~bs.done
-        sim.step(bs, uniform_choice(app, rng), rng)
-    return bs.take(np.flatnonzero(~bs.done & ~stuck))
+        bs.truncated |= ~app.any(axis=1) & ~bs.done  # stuck: ends there, as in the kernel
+        draws = CounterDraws(keys, bs.steps + 1)
+        sim.step(bs, choose_kth(app, draws.policy(len(bs))), draws)
+    return bs.take(np.flatnonzero(~bs.done))
 
 
 def leaf_errors(

@@ -9,7 +9,8 @@ statistics (best and mean return, rollout count), the action taken and the rewar
 Randomness: the seed is split (``numpy.random.SeedSequence.spawn``) into independent
 streams for the world (the real outcomes), the planner's rollouts and exploration, so that
 for the same seed the world draws do not depend on how many rollouts the planner used
-and an episode is reproduced exactly.
+and an episode is reproduced exactly. The world's outcomes come from one counter-based
+stream (:mod:`relplan.sim.streams`) keyed by a draw of the world generator.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from relplan.ground.task import GroundTask
 from relplan.plan.protocol import Decision, Planner, make_simulator_for
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState, Simulator
+from relplan.sim.streams import CounterDraws, base_from
 
 
 @dataclass
@@ -98,7 +100,8 @@ def run_episode(
         raise ValueError(f"explore must be a probability in [0, 1] (got {explore})")
     sim = simulator if simulator is not None else make_simulator_for(task, engine)
     world_rng, plan_rng, explore_rng = episode_seeds(seed, episode)
-    bs: BatchState = sim.reset(1, world_rng)
+    world = np.array([base_from(world_rng)], dtype=np.uint64)  # the world's stream key
+    bs: BatchState = sim.reset(1, CounterDraws(world, 0))
     planner.reset()
     gamma = float(task.options.discount)
     disc, ret, seconds = 1.0, 0.0, 0.0
@@ -123,7 +126,8 @@ def run_episode(
                 f"planner {planner.name} chose {task.decisions[action].name}, "
                 "which is not applicable"
             )
-        reward = float(sim.step(bs, np.array([action], dtype=np.int64), world_rng)[0])
+        draws = CounterDraws(world, bs.steps + 1)
+        reward = float(sim.step(bs, np.array([action], dtype=np.int64), draws)[0])
         ret += disc * reward
         disc *= gamma
         record = StepRecord(int(state.steps), state, decision, action, explored, reward, dt)

@@ -32,8 +32,10 @@ Choices (see docs/planners.md):
 
 Engines: on the fast engine the rollout loop of :meth:`Rollouts.run` runs either as numpy
 batch steps or, with ``engine="auto"`` when numba is installed (or ``engine="numba"``), in
-the compiled kernel of :mod:`relplan.sim.kernel`, which gives bit-for-bit the same returns
-and final states for the same generator; ``engine="fast"`` keeps the numpy loop.
+the compiled kernel of :mod:`relplan.sim.kernel` (rollouts on all cores), which gives
+bit-for-bit the same returns and final states for the same generator: every rollout draws
+from its own counter-based stream (:mod:`relplan.sim.streams`), keyed by one 64-bit draw
+of the planner's generator per planning step; ``engine="fast"`` keeps the numpy loop.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ from relplan.plan.protocol import (
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState, Simulator
 from relplan.sim.kernel import RolloutKernel, kernel_for
+from relplan.sim.streams import CounterDraws, base_from, choose_kth, stream_keys
 
 # Compact the working batch once fewer than this fraction of its rows are still running:
 # stepping finished rows costs engine time, copying costs numpy time.
@@ -152,9 +155,12 @@ class Rollouts:
 
         ``first`` are the rows' first decisions (random when None). ``depth_done`` decisions
         already count against ``depth`` (uct's tree steps do not: its leaves start fresh).
+        Row ``b`` draws from stream key ``b`` of a family drawn from ``rng`` (one 64-bit
+        draw; :mod:`relplan.sim.streams`), so its rollout does not depend on the others.
         """
+        keys = stream_keys(base_from(rng), len(batch))
         if self.kernel is not None:
-            return self._run_kernel(batch, rng, first, depth_done)
+            return self._run_kernel(batch, keys, first, depth_done)
         opts = self.options
         n = len(batch)
         returns = np.zeros(n)
@@ -183,14 +189,15 @@ class Rollouts:
                 alive &= ~stuck
                 if not alive.any():
                     break
+            draws = CounterDraws(keys[ids], work.steps + 1)
             if first is not None:
                 decisions = first
                 first = None
             else:
-                decisions = uniform_choice(app, rng)
-            r = self.sim.step(work, decisions, rng)
+                decisions = choose_kth(app, draws.policy(len(work)))
+            r = self.sim.step(work, decisions, draws)
             self.steps_simulated += int(alive.sum())
-            returns[ids] += disc * r
+            returns[ids[alive]] += disc * r[alive]
             if use_h and opts.thesis_terminal:
                 ended = alive & (work.success | work.dead_end)
                 if ended.any():
@@ -214,7 +221,7 @@ class Rollouts:
     def _run_kernel(
         self,
         batch: BatchState,
-        rng: np.random.Generator,
+        keys: np.ndarray,
         first: np.ndarray | None,
         depth_done: int,
     ) -> np.ndarray:
@@ -222,26 +229,23 @@ class Rollouts:
         on the same batches of states (same rows, same order) as the numpy loop uses."""
         assert self.kernel is not None
         opts = self.options
-        res = self.kernel.run(batch, rng, first, opts.depth, depth_done, _COMPACT_BELOW)
+        res = self.kernel.run(batch, keys, first, opts.depth, depth_done)
         self.steps_simulated += res.simulated
         returns = res.returns
         if opts.depth is None or self.heuristic is None:
             return returns
         if opts.thesis_terminal:
             # the numpy loop replaces an ended rollout's return in the step it ended, one
-            # heuristic call per step, and then adds disc * 0.0 while the row stays in the
-            # working batch (which only turns -0.0 into 0.0)
+            # heuristic call per step
             for t in np.unique(res.end_t[res.end_t >= 0]):
                 rows = np.flatnonzero(res.end_t == t)
                 disc = res.end_disc[rows[0]]
                 returns[rows] = disc * self.gamma * self._terminal_values(batch.take(rows))
-                later = rows[res.after_end[rows]]
-                returns[later] += 0.0
         keep = np.flatnonzero(~batch.done)
         if keep.size:
             tail = batch.take(keep)
             values = self.heuristic.state_values(tail, self.sim.applicable(tail))
-            returns[keep] += res.disc * values
+            returns[keep] += res.disc[keep] * values
         return returns
 
     def _terminal_values(self, ended: BatchState) -> np.ndarray:

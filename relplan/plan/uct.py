@@ -13,9 +13,10 @@ maximising UCB1::
 
 where ``span`` is the range of returns seen so far in the search (so ``c`` does not
 depend on the domain's reward scale; ``c = exploration``, default 1.0). It stops at the
-first new state, which is evaluated by a random rollout to the end of the episode, or,
-with ``depth=k``, by k random decisions plus ``γ^k · V̂`` from the heuristic (``depth=0``:
-the heuristic's value of the leaf itself). Returns are backed up along the path.
+first new state, which is evaluated by a random rollout to the end of the episode (in the
+compiled kernel when numba is installed), or, with ``depth=k``, by k random decisions plus
+``γ^k · V̂`` from the heuristic (``depth=0``: the heuristic's value of the leaf itself).
+Returns are backed up along the path.
 
 Simulations run in *waves* of ``wave`` simulations that descend together as one batch
 on the simulator (with a virtual visit per selection so that the simulations of a wave
@@ -23,7 +24,9 @@ spread out) and whose leaves are evaluated as one batch of rollouts; ``wave=1`` 
 textbook sequential UCT. The default, ``round(sqrt(N))``, balances the two costs: a wave
 is as slow as its longest rollout, and a wave's simulations do not see each other's
 results. The action executed is the root action with the highest mean
-return (ties random by seed). Between real steps the subtree of the actual outcome is
+return (ties random by seed). Every simulation of a wave draws its outcomes from its own
+counter-based stream (:mod:`relplan.sim.streams`), keyed by one draw of the planner's
+generator per wave. Between real steps the subtree of the actual outcome is
 kept and searched further (``reuse=False`` starts afresh).
 """
 
@@ -40,6 +43,8 @@ from relplan.plan.mc import RolloutOptions, Rollouts, rollout_task
 from relplan.plan.protocol import TIE_TOLERANCE, Decision, argmax_ties, as_row, make_simulator_for
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState, Simulator
+from relplan.sim.kernel import kernel_for
+from relplan.sim.streams import CounterDraws, base_from, stream_keys
 
 
 @dataclass(frozen=True)
@@ -124,7 +129,11 @@ class UCTPlanner:
             else make_simulator_for(rollout_task(task, self.options), engine)
         )
         self.sim = sim
-        self.rollouts = Rollouts(sim, self.options, heuristic)
+        # auto: the leaves' rollouts in the compiled kernel whenever it can run
+        kernel = kernel_for(sim) if engine in ("auto", "numba") else None
+        if engine == "numba" and kernel is None:
+            raise ValueError("engine numba needs numba installed and the fast engine")
+        self.rollouts = Rollouts(sim, self.options, heuristic, kernel)
         self.gamma = float(task.options.discount)
         self.root: Node | None = None
         self.lo, self.hi = math.inf, -math.inf  # range of returns seen (UCB1's scale)
@@ -207,12 +216,13 @@ class UCTPlanner:
         leaf_value = np.zeros(w)
         at = [root] * w
         rows = root.row.take(np.zeros(w, dtype=np.int64))
+        keys = stream_keys(base_from(rng), w)  # simulation i's stream, down the tree
         active = np.arange(w)
         leaves: list[int] = []  # simulations whose new leaf needs a rollout
         leaf_batch: list[BatchState] = []
         while active.size:
             actions = np.array([self._select(at[i], rng) for i in active], dtype=np.int64)
-            rewards = self.sim.step(rows, actions, rng)
+            rewards = self.sim.step(rows, actions, CounterDraws(keys[active], rows.steps + 1))
             # new states, grouped: two simulations of a wave may reach the same new state
             fresh: dict[tuple[int, int, bytes], tuple[Node, list[int]]] = {}
             go_on: list[int] = []

@@ -1,10 +1,10 @@
 """Random-policy episodes on a batch simulator (what `relplan simulate` runs).
 
 The random policy picks uniformly among the applicable decisions, WAIT included, as the
-thesis's Monte-Carlo planner does in its rollouts. Episodes run in batches of
-``BATCH`` rows; the seed fixes two independent streams (outcome draws, policy choices),
-so the fast engine and the reference interpreter produce the same episodes for the
-same seed.
+thesis's Monte-Carlo planner does in its rollouts. Every episode has its own
+counter-based stream (:mod:`relplan.sim.streams`, key ``e`` of the seed's family), so the
+compiled kernel (all cores), the fast engine and the reference interpreter produce the
+same episodes for the same seed, in any batch.
 """
 
 from __future__ import annotations
@@ -14,6 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from relplan.sim.batch import BatchState, Simulator
+from relplan.sim.engine import FastEngine
+from relplan.sim.kernel import STUCK, kernel_for, random_episodes
+from relplan.sim.step import DEAD_END, HORIZON, SUCCESS
+from relplan.sim.streams import CounterDraws, choose_kth, seed_base, stream_keys
 
 BATCH = 1024
 
@@ -90,29 +94,58 @@ class Episode:
 
 
 def run_random_episodes(
-    sim: Simulator, episodes: int, seed: int, trace: bool = False
+    sim: Simulator,
+    episodes: int,
+    seed: int,
+    trace: bool = False,
+    compiled: bool | None = None,
 ) -> list[Episode]:
     """``episodes`` random-policy episodes from the start state, deterministic in ``seed``.
-    Raises :class:`relplan.sim.reference.ChainingError` if world rules loop."""
-    draws_seed, policy_seed = np.random.SeedSequence(seed).spawn(2)
-    draws = np.random.default_rng(draws_seed)
-    policy = np.random.default_rng(policy_seed)
+
+    Episode ``e`` draws everything (policy choices, outcomes) from stream key ``e`` of the
+    seed's family (:mod:`relplan.sim.streams`), so it is the same episode whatever the
+    engine and the batch. ``compiled``: run in the compiled kernel (None: when numba is
+    installed, ``sim`` is the fast engine and no trace is asked for); otherwise in batches
+    of ``BATCH`` rows on ``sim``. Raises :class:`relplan.sim.reference.ChainingError` if
+    world rules loop."""
+    keys = stream_keys(seed_base(seed), episodes)
+    if compiled is None:
+        compiled = not trace and kernel_for(sim) is not None
+    if compiled:
+        if trace:
+            raise ValueError("the compiled kernel keeps no trace: run traces on an engine")
+        if not isinstance(sim, FastEngine) or kernel_for(sim) is None:
+            raise ValueError("the compiled kernel needs numba installed and the fast engine")
+        return _compiled(sim, keys)
     out: list[Episode] = []
     while len(out) < episodes:
-        out.extend(_batch(sim, min(BATCH, episodes - len(out)), draws, policy, trace))
+        lo = len(out)
+        out.extend(_batch(sim, keys[lo : lo + BATCH], trace))
     return out
 
 
-def _batch(
-    sim: Simulator,
-    n: int,
-    draws: np.random.Generator,
-    policy: np.random.Generator,
-    trace: bool,
-) -> list[Episode]:
+def _compiled(engine: FastEngine, keys: np.ndarray) -> list[Episode]:
+    res = random_episodes(engine, keys)
+    code = res.code
+    return [
+        Episode(
+            success=bool(code[e] == SUCCESS),
+            dead_end=bool(code[e] == DEAD_END),
+            truncated=bool(code[e] == HORIZON or code[e] == STUCK),
+            stuck=bool(code[e] == STUCK),
+            decisions=int(res.decisions[e]),
+            time=float(res.time[e]),
+            ret=float(res.returns[e]),
+        )
+        for e in range(keys.size)
+    ]
+
+
+def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
     task = sim.task
+    n = keys.size
     gamma = task.options.discount
-    bs: BatchState = sim.reset(n, draws)
+    bs: BatchState = sim.reset(n, CounterDraws(keys, 0))
     ret = np.zeros(n)
     weight = np.ones(n)
     traces: list[list[TraceStep]] = [[] for _ in range(n)]
@@ -127,7 +160,8 @@ def _batch(
             if bs.done.all():
                 break
         live = ~bs.done
-        decisions = random_decisions(app, policy)
+        draws = CounterDraws(keys, bs.steps + 1)
+        decisions = choose_kth(app, draws.policy(n))
         before = bs.facts.copy() if trace else None
         rewards = sim.step(bs, decisions, draws)
         ret += np.where(live, weight * rewards, 0.0)

@@ -1,793 +1,384 @@
-"""The rollout kernel: the random-rollout loop of ``mc`` compiled with numba (optional).
+"""The compiled engine: random episodes and rollouts, row by row on all cores (numba).
 
-A batched numpy engine step costs 150-300 us of mostly fixed call overhead whatever the
-batch size, and an ``mc`` decision costs as many steps as its longest rollout (~67 on
-toolbox, 100 on toolbox-horizon). :func:`run_rollouts` instead runs the whole rollout
-part of a planning step (from the rollouts' start rows to their end, or to depth k) as
-compiled loops over index arrays built once per task from the :class:`FastEngine`'s own
-compiled tables (:class:`KernelTask`).
+Every command that simulates runs here when numba is importable (``relplan simulate``'s
+episodes, the rollouts of ``mc`` and ``uct``); the numpy :class:`FastEngine` is the
+fallback, the reference interpreter the semantics. Both loops are built on the per-state
+step of :mod:`relplan.sim.step` (bit-word states, one decision at a time) and draw from the
+counter-based streams of :mod:`relplan.sim.streams`: a row's draws depend only on its key
+and its step counter, so the rows are independent, run under ``numba.prange`` on all
+cores, and give the same results whatever the batch, the thread count or the engine
+(the numpy engine and the reference follow the same streams; ``tests/sim/test_kernel.py``,
+``tests/plan/test_mc_kernel.py``).
 
-**Exact**: for the same ``numpy.random.Generator`` the kernel produces bit for bit what
-:meth:`relplan.plan.mc.Rollouts.run` on the :class:`FastEngine` produces: numba's
-``Generator.random()`` consumes the bit generator as numpy's ``random(n)`` does, and the
-kernel asks for the same draws in the same order (per step: one uniform per row of the
-working batch for the random decision, except on the first step; one per row for the
-decision's outcome; per chaining round, while any row still chains, one per row and world
-rule, row-major), with the same working-batch compaction (which decides how many rows the
-batch has, hence how many draws a step takes) and the same floating-point operations in
-the same order. ``tests/sim/test_kernel.py`` and ``tests/plan/test_mc_kernel.py`` check it
-on every domain.
+* :func:`random_episodes`: ``relplan simulate``'s random-policy episodes from the start
+  state, one key per episode.
+* :class:`RolloutKernel`: ``mc``'s and ``uct``'s rollouts from the rows of a
+  :class:`~relplan.sim.batch.BatchState` (first decisions given or random, then the random
+  policy, to the end or to depth k), leaving every row in its final state. Heuristic
+  values are not computed here: the planner evaluates them on the final states.
 
-Most of a chaining round's (rows x world rules) uniforms are never used (only firing rules
-with more than one outcome read theirs). For numpy's default bit generator, PCG64, the
-kernel therefore runs the generator itself on a copy of its 128-bit state, produces only
-the draws that are used and jumps over the others (an LCG advances by k steps in
-O(log k) multiplications), then writes the state back: the generator ends exactly where
-drawing every number would have left it. Other bit generators are drawn one by one
-through numba's ``Generator.random()``.
+World rules that do not reach a fixpoint are reported as the engine's
+:class:`~relplan.sim.reference.ChainingError`, naming the rules that fired in the failing
+row's last rounds (the row is replayed alone to find them: its draws are its own).
 
-Heuristic values are not computed here: the kernel leaves every row at the state where its
-rollout stopped and reports the discount reached (and, for the thesis's terminal rule, the
-step and discount at which each rollout ended), and :mod:`relplan.plan.mc` evaluates the
-heuristic on those states in the same batches as its numpy loop does.
-
-Without numba the module still imports (:data:`HAVE_NUMBA` is False) and the functions run
-as plain, slow Python with the same results; :func:`relplan.plan.mc` then uses its numpy
-loop unless the kernel is asked for explicitly.
+The first call in an installation compiles the loops (numba caches the machine code next
+to the module; :func:`warmup` does it ahead, ``relplan warmup``); a one-line notice goes
+to the ``relplan`` logger when the cache is missing. Without numba the module imports
+(:data:`HAVE_NUMBA` False) and the planners use the numpy loop.
 """
 
 from __future__ import annotations
 
+import logging
+import os
+import time
 import weakref
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
-from relplan.ground.task import GroundTask
+from relplan.sim import step as S
 from relplan.sim.batch import BatchState
 from relplan.sim.engine import FastEngine
-from relplan.sim.reference import EPS, IDLE_WAIT, ChainingError
+from relplan.sim.reference import ChainingError
+from relplan.sim.step import HAVE_NUMBA, StepTask, njit
+from relplan.sim.streams import SLOT_POLICY
 
 try:
-    from numba import njit
+    from numba import get_num_threads, prange
+except ImportError:  # without numba: plain loops
+    prange = range
 
-    HAVE_NUMBA = True
-except ImportError:  # the optional extra `relplan[fast]` is not installed
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        """Without numba: the undecorated function (plain Python, same results)."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+    def get_num_threads() -> int:
+        return 1
 
 
-# Status codes returned by the kernel.
-_OK = 0
-_CHAINING = 1
+log = logging.getLogger("relplan")
+
+STUCK = 5  # play(): no decision was applicable (the row is marked truncated)
 # The numpy engine names the rules that fired in the current and the last 8 chaining rounds.
 _RECENT_ROUNDS = 8
-
-# numpy's PCG64 (the bit generator of ``np.random.default_rng``): a 128-bit LCG with the
-# XSL-RR output, ``random()`` = (next64 >> 11) / 2**53. The kernel runs it itself, on the
-# generator's state, so that it can *skip* the draws nobody uses (most of a chaining round's
-# (rows x world rules) uniforms) in O(log n) instead of producing them one by one.
-_PCG_MULT = 0x2360ED051FC65DA44385DF649FCCF645
-_MASK64 = (1 << 64) - 1
-_MULT_HI = np.uint64(_PCG_MULT >> 64)
-_MULT_LO = np.uint64(_PCG_MULT & _MASK64)
-_M32 = np.uint64(0xFFFFFFFF)
-_S32 = np.uint64(32)
-_ONE = np.uint64(1)
-_ZERO = np.uint64(0)
-_JUMP_BITS = 48  # skips up to 2**48 draws at once (a round draws rows x rules)
+# Below this many rows a batch runs on one thread (starting the others costs more).
+PARALLEL_MIN_ROWS = 8
+COMPILE_SECONDS = 40  # what the notice says a first compile takes (measured ~30 s, 2 cores)
 
 
-class KernelTask(NamedTuple):
-    """A grounded task as flat arrays for the kernel (built once per engine).
-
-    Conjunctions are CSR lists: the positive literals of conjunction ``c`` are
-    ``*_pos[*_pos_ptr[c]:*_pos_ptr[c + 1]]``, the negative ones likewise. Effects reuse the
-    engine's padded effect table (deletes, timer deletes, adds and starts, timer starts)."""
-
-    n_facts: int
-    n_decisions: int
-    n_world: int
-    has_wait: bool
-    max_chaining: int
-    horizon: int
-    step_cost: float
-    time_cost: float
-    goal_reward: float
-    dead_end_cost: float
-    gamma: float
-    dec_pos_ptr: np.ndarray
-    dec_pos: np.ndarray
-    dec_neg_ptr: np.ndarray
-    dec_neg: np.ndarray
-    world_pos_ptr: np.ndarray
-    world_pos: np.ndarray
-    world_neg_ptr: np.ndarray
-    world_neg: np.ndarray
-    # conditions in the engine's order: goal (when reachable), dead ends, reward terms
-    cond_pos_ptr: np.ndarray
-    cond_pos: np.ndarray
-    cond_neg_ptr: np.ndarray
-    cond_neg: np.ndarray
-    goal_col: int  # -1: the goal is unreachable
-    dead_lo: int
-    dead_hi: int
-    term_lo: np.ndarray  # per reward term, its conditions' range
-    term_hi: np.ndarray
-    term_value: np.ndarray
-    eff_idx: np.ndarray  # (E, W) int64 fact ids, padded
-    eff_ok: np.ndarray  # (E, W) bool, which entries are real
-    seg: np.ndarray  # (5,) bounds of the four segments of a row of eff_idx
-    st_dur: np.ndarray  # (E, S) durations of the timer starts
-    dec_eff0: np.ndarray  # first effect row of each decision
-    world_eff0: np.ndarray
-    dec_thr: np.ndarray  # (D, k) cumulative outcome probabilities, +inf padded
-    world_thr: np.ndarray
-    world_random: np.ndarray  # (R,) bool: the rule's outcome depends on its draw
-    timer_cols: np.ndarray  # facts that can carry a timer
-    term_of: np.ndarray  # their Terminate facts
-
-
-def _csr(conjunctions: list[tuple[tuple[int, ...], tuple[int, ...]]], which: int):
-    ptr = np.zeros(len(conjunctions) + 1, dtype=np.int64)
-    items: list[int] = []
-    for c, conj in enumerate(conjunctions):
-        lits = sorted(set(conj[which]))
-        items.extend(lits)
-        ptr[c + 1] = len(items)
-    return ptr, np.array(items, dtype=np.int64)
-
-
-def _conj_arrays(conjunctions) -> tuple[np.ndarray, ...]:
-    return (*_csr(conjunctions, 0), *_csr(conjunctions, 1))
-
-
-def compile_task(engine: FastEngine) -> KernelTask:
-    """The kernel's arrays for the engine's task, from the engine's own tables."""
-    task: GroundTask = engine.task
-    o = task.options
-    decisions = [(d.pre_pos, d.pre_neg) for d in task.decisions]
-    world = [(r.pre_pos, r.pre_neg) for r in task.world_rules]
-    conds: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
-    if task.goal_reachable:
-        conds.append((task.goal.pos, task.goal.neg))
-    dead_lo = len(conds)
-    conds += [(c.pos, c.neg) for c in task.deadends]
-    dead_hi = len(conds)
-    term_lo, term_hi, term_value = [], [], []
-    for term in task.reward_terms:
-        term_lo.append(len(conds))
-        conds += [(c.pos, c.neg) for c in term.conjunctions]
-        term_hi.append(len(conds))
-        term_value.append(float(term.value))
-    # the engine's columns must be the ones computed here (same order, same meaning)
-    assert engine.goal_col == (0 if task.goal_reachable else -1)
-    assert engine.dead_cols == slice(dead_lo, dead_hi)
-    eff = engine.effects
-    seg = np.array([eff.segments[0].start] + [s.stop for s in eff.segments], dtype=np.int64)
-    return KernelTask(
-        n_facts=int(task.n_facts),
-        n_decisions=int(task.n_decisions),
-        n_world=len(task.world_rules),
-        has_wait=bool(engine.has_wait),
-        max_chaining=int(o.max_chaining),
-        horizon=int(o.horizon),
-        step_cost=float(o.step_cost),
-        time_cost=float(o.time_cost),
-        goal_reward=float(o.goal_reward),
-        dead_end_cost=float(o.dead_end_cost),
-        gamma=float(o.discount),
-        **dict(
-            zip(
-                ("dec_pos_ptr", "dec_pos", "dec_neg_ptr", "dec_neg"),
-                _conj_arrays(decisions),
-                strict=True,
-            )
-        ),
-        **dict(
-            zip(
-                ("world_pos_ptr", "world_pos", "world_neg_ptr", "world_neg"),
-                _conj_arrays(world),
-                strict=True,
-            )
-        ),
-        **dict(
-            zip(
-                ("cond_pos_ptr", "cond_pos", "cond_neg_ptr", "cond_neg"),
-                _conj_arrays(conds),
-                strict=True,
-            )
-        ),
-        goal_col=0 if task.goal_reachable else -1,
-        dead_lo=dead_lo,
-        dead_hi=dead_hi,
-        term_lo=np.array(term_lo, dtype=np.int64),
-        term_hi=np.array(term_hi, dtype=np.int64),
-        term_value=np.array(term_value, dtype=np.float64),
-        eff_idx=np.ascontiguousarray(eff.idx, dtype=np.int64),
-        eff_ok=np.ascontiguousarray(eff.ok, dtype=np.bool_),
-        seg=seg,
-        st_dur=np.ascontiguousarray(eff.st_dur, dtype=np.float64),
-        dec_eff0=np.ascontiguousarray(engine.dec_eff0, dtype=np.int64),
-        world_eff0=np.ascontiguousarray(engine.world_eff0, dtype=np.int64),
-        dec_thr=np.ascontiguousarray(engine.dec_thr, dtype=np.float64),
-        world_thr=np.ascontiguousarray(engine.world_thr, dtype=np.float64),
-        world_random=np.array(
-            [
-                engine.world_thr.shape[1] > 0 and np.isfinite(engine.world_thr[r, 0])
-                for r in range(len(task.world_rules))
-            ],
-            dtype=np.bool_,
-        ),
-        timer_cols=np.ascontiguousarray(engine.timer_cols, dtype=np.int64),
-        term_of=np.ascontiguousarray(engine.term_of, dtype=np.int64),
-    )
-
-
-# -- the compiled loops -----------------------------------------------------------------------
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _holds(facts, b, pos_ptr, pos, neg_ptr, neg, c):  # pragma: no cover - compiled
-    for j in range(pos_ptr[c], pos_ptr[c + 1]):
-        if not facts[b, pos[j]]:
-            return False
-    for j in range(neg_ptr[c], neg_ptr[c + 1]):
-        if facts[b, neg[j]]:
-            return False
-    return True
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _cond(kt, facts, b, c):  # pragma: no cover - compiled
-    return _holds(facts, b, kt.cond_pos_ptr, kt.cond_pos, kt.cond_neg_ptr, kt.cond_neg, c)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _mulhi(a, b):  # pragma: no cover - compiled
-    """The high 64 bits of the 128-bit product of two uint64."""
-    a_lo, a_hi, b_lo, b_hi = a & _M32, a >> _S32, b & _M32, b >> _S32
-    ll, hl, lh, hh = a_lo * b_lo, a_hi * b_lo, a_lo * b_hi, a_hi * b_hi
-    cross = (ll >> _S32) + (hl & _M32) + lh
-    return (hl >> _S32) + (cross >> _S32) + hh
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _affine(mh, ml, ph, pl, sh, sl):  # pragma: no cover - compiled
-    """m * s + p modulo 2**128, on (high, low) uint64 halves."""
-    lo = ml * sl
-    hi = _mulhi(ml, sl) + mh * sl + ml * sh
-    out_lo = lo + pl
-    hi = hi + ph + (_ONE if out_lo < lo else _ZERO)
-    return hi, out_lo
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _pcg_double(pcg):  # pragma: no cover - compiled
-    """numpy's PCG64 ``random()``; ``pcg`` = [state hi, state lo, inc hi, inc lo]."""
-    hi, lo = _affine(_MULT_HI, _MULT_LO, pcg[2], pcg[3], pcg[0], pcg[1])
-    pcg[0] = hi
-    pcg[1] = lo
-    rot = hi >> np.uint64(58)
-    v = hi ^ lo
-    out = (v >> rot) | (v << ((np.uint64(64) - rot) & np.uint64(63)))
-    return np.float64(out >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-
-
-@njit(cache=True, nogil=True)
-def _pcg_jumps(pcg):  # pragma: no cover - compiled
-    """(bits, 4) uint64: the affine map of 2**j LCG steps (multiplier, increment) per j."""
-    tab = np.empty((_JUMP_BITS, 4), dtype=np.uint64)
-    mh, ml, ph, pl = _MULT_HI, _MULT_LO, pcg[2], pcg[3]
-    for j in range(_JUMP_BITS):
-        tab[j, 0] = mh
-        tab[j, 1] = ml
-        tab[j, 2] = ph
-        tab[j, 3] = pl
-        # f(f(s)) for f(s) = m s + p is m^2 s + (m + 1) p
-        m1h, m1l = _affine(_ZERO, _ONE, _ZERO, _ONE, mh, ml)  # m + 1
-        ph, pl = _affine(m1h, m1l, _ZERO, _ZERO, ph, pl)
-        mh, ml = _affine(mh, ml, _ZERO, _ZERO, mh, ml)
-    return tab
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _pcg_skip(pcg, tab, k):  # pragma: no cover - compiled
-    """Advance the generator by ``k`` draws (the powers of two of ``k`` commute)."""
-    j = 0
-    while k > 0:
-        if k & 1:
-            hi, lo = _affine(tab[j, 0], tab[j, 1], tab[j, 2], tab[j, 3], pcg[0], pcg[1])
-            pcg[0] = hi
-            pcg[1] = lo
-        k >>= 1
-        j += 1
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _draw(rng, pcg):  # pragma: no cover - compiled
-    """One uniform: from the PCG64 state when the kernel runs it, else from ``rng``."""
-    if pcg.size:
-        return _pcg_double(pcg)
-    return rng.random()
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _outcome(thr, rule, u):  # pragma: no cover - compiled
-    """How many cumulative thresholds are <= u (the engine's outcome choice)."""
-    k = 0
-    for j in range(thr.shape[1]):
-        if u >= thr[rule, j]:
-            k += 1
-    return k
-
-
-@njit(cache=True, nogil=True)
-def _wait(kt, facts, timers, b, hits):  # pragma: no cover - compiled
-    """The engine's WAIT on row ``b``: advance to the next activity end, return the time."""
-    cols = kt.timer_cols
-    m = 0
-    w = np.inf
-    for ci in range(cols.size):  # the running timers, found before anything changes
-        f = cols[ci]
-        if facts[b, f] and timers[b, f] > 0:
-            hits[m] = ci
-            m += 1
-            if timers[b, f] < w:
-                w = timers[b, f]
-    for i in range(m):
-        ci = hits[i]
-        f = cols[ci]
-        left = timers[b, f] - w
-        if left <= EPS:
-            timers[b, f] = 0.0
-            facts[b, kt.term_of[ci]] = True
-        else:
-            timers[b, f] = left
-    if np.isinf(w):
-        w = IDLE_WAIT
-    return w
-
-
-@njit(cache=True, nogil=True)
-def _apply_decision(kt, facts, timers, b, e):  # pragma: no cover - compiled
-    """One decision effect on row ``b``: deletes, timer deletes, adds and starts, timers."""
-    seg = kt.seg
-    idx, ok = kt.eff_idx, kt.eff_ok
-    for j in range(seg[0], seg[1]):
-        if ok[e, j]:
-            facts[b, idx[e, j]] = False
-    for j in range(seg[1], seg[2]):
-        if ok[e, j]:
-            timers[b, idx[e, j]] = 0.0
-    for j in range(seg[2], seg[3]):
-        if ok[e, j]:
-            facts[b, idx[e, j]] = True
-    for j in range(seg[3], seg[4]):
-        if ok[e, j]:
-            timers[b, idx[e, j]] = kt.st_dur[e, j - seg[3]]
-
-
-@njit(cache=True, nogil=True)
-def _chain(
-    kt, facts, timers, work, n_work, live, rng, pcg, jumps, fire_e, fire_n, bf, bt, bpos, last_round
-):  # pragma: no cover - compiled
-    """Forward-chain the live rows of ``work`` in global rounds, as the engine does:
-    a round draws (n_work, R) uniforms when any of its rows has a firing rule. Returns
-    -1, or the round at which chaining exceeded max_chaining (``last_round`` then holds
-    the round each rule last fired in)."""
-    R = kt.n_world
-    seg, idx, ok = kt.seg, kt.eff_idx, kt.eff_ok
-    active = live.copy()  # positions in work
-    n_active = active.size
-    rounds = 0
-    last_round[:] = -(1 << 30)
-    while n_active > 0:
-        total = 0
-        for a in range(n_active):
-            b = work[active[a]]
-            k = 0
-            for r in range(R):
-                if _holds(
-                    facts, b, kt.world_pos_ptr, kt.world_pos, kt.world_neg_ptr, kt.world_neg, r
-                ):
-                    fire_e[a, k] = r
-                    k += 1
-            fire_n[a] = k
-            total += k
-        if total == 0:
-            break
-        for a in range(n_active):
-            for k in range(fire_n[a]):
-                last_round[fire_e[a, k]] = rounds
-        if rounds > kt.max_chaining:
-            return rounds
-        # one uniform per (row of the working batch, world rule), row-major; each firing
-        # rule is replaced by its sampled effect row
-        if pcg.size:  # PCG64: produce the draws that are used, skip the others
-            used = 0
-            for a in range(n_active):
-                p = active[a]
-                for k in range(fire_n[a]):
-                    r = fire_e[a, k]
-                    u = 0.0  # a rule with one outcome ignores its draw
-                    if kt.world_random[r]:
-                        pos = p * R + r  # increasing: rows, then rules, in order
-                        _pcg_skip(pcg, jumps, pos - used)
-                        u = _pcg_double(pcg)
-                        used = pos + 1
-                    fire_e[a, k] = kt.world_eff0[r] + _outcome(kt.world_thr, r, u)
-            _pcg_skip(pcg, jumps, n_work * R - used)
-        else:
-            u_all = np.empty(n_work * R)
-            for i in range(n_work * R):
-                u_all[i] = rng.random()
-            for a in range(n_active):
-                p = active[a]
-                for k in range(fire_n[a]):
-                    r = fire_e[a, k]
-                    fire_e[a, k] = kt.world_eff0[r] + _outcome(kt.world_thr, r, u_all[p * R + r])
-        n_next = 0
-        for a in range(n_active):
-            nf = fire_n[a]
-            if nf == 0:
-                continue
-            p = active[a]
-            b = work[p]
-            m = 0  # the touched positions (deletes, adds and starts) as they were before
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[0], seg[1]):
-                    if ok[e, j]:
-                        bpos[m] = idx[e, j]
-                        m += 1
-                for j in range(seg[2], seg[3]):
-                    if ok[e, j]:
-                        bpos[m] = idx[e, j]
-                        m += 1
-            for i in range(m):
-                bf[i] = facts[b, bpos[i]]
-                bt[i] = timers[b, bpos[i]]
-            # all deletes, then timer deletes, then adds and starts; the longest start wins
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[0], seg[1]):
-                    if ok[e, j]:
-                        facts[b, idx[e, j]] = False
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[1], seg[2]):
-                    if ok[e, j]:
-                        timers[b, idx[e, j]] = 0.0
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[2], seg[3]):
-                    if ok[e, j]:
-                        facts[b, idx[e, j]] = True
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[3], seg[4]):
-                    if ok[e, j]:
-                        timers[b, idx[e, j]] = 0.0
-            for k in range(nf):
-                e = fire_e[a, k]
-                for j in range(seg[3], seg[4]):
-                    if ok[e, j]:
-                        f = idx[e, j]
-                        d = kt.st_dur[e, j - seg[3]]
-                        if d > timers[b, f] or np.isnan(d):  # np.maximum propagates NaN
-                            timers[b, f] = d
-            changed = False
-            for i in range(m):
-                if facts[b, bpos[i]] != bf[i] or timers[b, bpos[i]] != bt[i]:
-                    changed = True
-                    break
-            if changed:
-                active[n_next] = p
-                n_next += 1
-        n_active = n_next
-        active = active[:n_next]
-        rounds += 1
-    return -1
-
-
-@njit(cache=True, nogil=True)
-def run_rollouts(
-    kt,
-    facts,
-    timers,
-    time,
-    steps,
-    last,
-    success,
-    dead_end,
-    truncated,
-    first,
-    has_first,
-    depth,
-    depth_done,
-    compact_below,
-    rng,
-    pcg,
-):  # pragma: no cover - compiled
-    """Play the rows out in place (see the module docstring). ``pcg`` is the state of
-    ``rng``'s PCG64 bit generator, [state hi, state lo, inc hi, inc lo], which the kernel
-    then advances instead of ``rng`` (the caller writes it back); empty: draw from ``rng``.
-
-    Returns (returns, disc, simulated, status, end_t, end_disc, after_end, last_round):
-    the (B,) returns; the discount reached (for the heuristic's tail value); decisions
-    simulated; status (0 ok, 1 chaining did not converge: ``last_round`` says which rules
-    fired in which round, the round in ``simulated``); per row the step at which it reached
-    success or a dead end (-1: it did not), the discount at that step, and whether the
-    working batch still held it afterwards (it then received ``+= disc * 0.0``)."""
-    n = facts.shape[0]
-    D = kt.n_decisions
-    R = kt.n_world
-    returns = np.zeros(n)
-    end_t = np.full(n, -1, dtype=np.int64)
-    end_disc = np.zeros(n)
-    after_end = np.zeros(n, dtype=np.bool_)
-    last_round = np.zeros(max(R, 1), dtype=np.int64)
-    work = np.arange(n)
-    n_work = n
-    alive = np.empty(n, dtype=np.bool_)
-    n_alive = 0
-    for b in range(n):
-        alive[b] = not (success[b] or dead_end[b] or truncated[b])
-        if alive[b]:
-            n_alive += 1
-    counts = np.zeros(n, dtype=np.int64)
-    app = np.zeros((n, D), dtype=np.bool_)
-    dec = np.zeros(n, dtype=np.int64)
-    u_dec = np.empty(n)
-    duration = np.zeros(n)
-    live = np.empty(n, dtype=np.int64)
-    # scratch for chaining: firing rules per live row, touched positions' old values
-    width = kt.seg[4] - kt.seg[3] + kt.seg[3] - kt.seg[2] + kt.seg[1] - kt.seg[0]
-    fire_e = np.empty((n, max(R, 1)), dtype=np.int64)
-    fire_n = np.zeros(n, dtype=np.int64)
-    bpos = np.empty(max(R, 1) * max(width, 1), dtype=np.int64)
-    bf = np.empty(bpos.size, dtype=np.bool_)
-    bt = np.empty(bpos.size)
-    hits = np.empty(max(kt.timer_cols.size, 1), dtype=np.int64)
-    if pcg.size:
-        jumps = _pcg_jumps(pcg)
-    else:
-        jumps = np.empty((0, 4), dtype=np.uint64)
+@njit(cache=True, nogil=True, _nrt=False)
+def play(st, w, tm, key, steps0, time0, first_d, limit, sc, idx):  # pragma: no cover
+    """Random-policy decisions on one state in place (``w``, ``tm``) from step counter
+    ``steps0``: the first decision is ``first_d`` (when >= 0) or random, then random ones,
+    at most ``limit`` of them (-1: until the episode ends). Returns
+    ``(ret, disc, code, n, time, last, end_disc)``: the discounted return, the discount
+    after the last decision, the end code (:data:`relplan.sim.step.LIVE` when the limit
+    was reached, else SUCCESS, DEAD_END, HORIZON, CHAINING or :data:`STUCK`), the
+    decisions taken, the row's time, the last decision, the discount of the ending one."""
+    ret = 0.0
     disc = 1.0
-    t = depth_done
-    use_first = has_first
-    simulated = 0
-    while n_alive > 0 and (depth < 0 or t < depth):
-        if n_alive < compact_below * n_work:  # the numpy loop's compaction: same batch sizes
-            m = 0
-            for i in range(n_work):
-                if alive[work[i]]:
-                    work[m] = work[i]
-                    m += 1
-            n_work = m
-        n_live = 0
-        for i in range(n_work):
-            b = work[i]
-            c = 0
-            if alive[b]:
-                for d in range(D):
-                    h = _holds(facts, b, kt.dec_pos_ptr, kt.dec_pos, kt.dec_neg_ptr, kt.dec_neg, d)
-                    app[b, d] = h
-                    if h:
-                        c += 1
-                if c == 0:  # stuck: ends here, truncated so the simulator leaves it alone
-                    truncated[b] = True
-                    alive[b] = False
-                    n_alive -= 1
-                else:
-                    live[n_live] = i
-                    n_live += 1
-            counts[b] = c
-        if n_alive == 0:
+    n = 0
+    tim = time0
+    last = -1
+    end_disc = 0.0
+    code = S.LIVE
+    while limit < 0 or n < limit:
+        k = S._applicable_list(st, w, idx)
+        if k == 0:
+            code = STUCK
             break
-        if use_first:
-            for i in range(n_work):
-                dec[work[i]] = first[work[i]]
-            use_first = False
-        else:  # protocol.uniform_choice: one draw per row of the working batch
-            for i in range(n_work):
-                b = work[i]
-                u = _draw(rng, pcg)
-                c = counts[b]
-                if c == 0:
-                    dec[b] = 0
-                    continue
-                k = int(u * c)  # (u * counts).astype(int32): truncation
-                seen = 0
-                for d in range(D):
-                    if app[b, d]:
-                        if seen == k:
-                            dec[b] = d
-                            break
-                        seen += 1
-        # FastEngine.step: the decisions' outcome draws, for every row of the batch
-        for i in range(n_work):
-            u_dec[work[i]] = _draw(rng, pcg)
-        for a in range(n_live):
-            b = work[live[a]]
-            d = dec[b]
-            duration[b] = 0.0
-            if kt.has_wait and d == 0:
-                duration[b] = _wait(kt, facts, timers, b, hits)
-            else:
-                e = kt.dec_eff0[d]
-                if kt.dec_thr.shape[1] > 0:
-                    e += _outcome(kt.dec_thr, d, u_dec[b])
-                _apply_decision(kt, facts, timers, b, e)
-        status = _chain(
-            kt,
-            facts,
-            timers,
-            work,
-            n_work,
-            live[:n_live],
-            rng,
-            pcg,
-            jumps,
-            fire_e,
-            fire_n,
-            bf,
-            bt,
-            bpos,
-            last_round,
+        t = steps0 + n + 1
+        if n == 0 and first_d >= 0:
+            d = first_d
+        else:
+            d = idx[int(S.draw(key, t, SLOT_POLICY) * k)]
+        r, dur, s = S._step(st, w, tm, d, key, t, sc)
+        if s == S.CHAINING:
+            code = S.CHAINING
+            break
+        ret += disc * r
+        tim += dur
+        last = d
+        n += 1
+        if s != S.LIVE:
+            code = s
+            end_disc = disc
+            disc *= st.gamma
+            break
+        disc *= st.gamma
+    return ret, disc, code, n, tim, last, end_disc
+
+
+def _rollouts_impl(st, words, timers, steps, times, keys, first, limit):  # pragma: no cover
+    n = words.shape[0]
+    ret = np.zeros(n)
+    disc = np.ones(n)
+    code = np.zeros(n, dtype=np.int64)
+    taken = np.zeros(n, dtype=np.int64)
+    last = np.full(n, -1, dtype=np.int64)
+    end_disc = np.zeros(n)
+    for b in prange(n):
+        sc = S.scratch(st)
+        idx = np.empty(max(st.n_decisions, 1), dtype=np.int64)
+        r, dc, c, k, tm, ld, ed = play(
+            st, words[b], timers[b], keys[b], steps[b], times[b], first[b], limit, sc, idx
         )
-        if status >= 0:
-            return returns, disc, status, _CHAINING, end_t, end_disc, after_end, last_round
-        for i in range(n_work):  # rows finished earlier get += disc * 0.0, as in numpy
-            b = work[i]
-            if not alive[b]:
-                returns[b] += disc * 0.0
-                if end_t[b] >= 0:
-                    after_end[b] = True
-        for a in range(n_live):
-            b = work[live[a]]
-            ok = kt.goal_col >= 0 and _cond(kt, facts, b, kt.goal_col)
-            dead = False
-            if not ok:
-                for c in range(kt.dead_lo, kt.dead_hi):
-                    if _cond(kt, facts, b, c):
-                        dead = True
-                        break
-            st = steps[b] + 1
-            r = -kt.step_cost - kt.time_cost * duration[b]
-            for j in range(kt.term_lo.size):
-                for c in range(kt.term_lo[j], kt.term_hi[j]):
-                    if _cond(kt, facts, b, c):
-                        r = r + kt.term_value[j]
-                        break
-            if ok:
-                r = r + kt.goal_reward
-            if dead:
-                r = r - kt.dead_end_cost
-            returns[b] += disc * r
-            time[b] += duration[b]
-            steps[b] = st
-            last[b] = dec[b]
-            success[b] = ok
-            dead_end[b] = dead
-            truncated[b] = not (ok or dead) and st >= kt.horizon
-            if ok or dead:
-                end_t[b] = t
-                end_disc[b] = disc
-            if success[b] or dead_end[b] or truncated[b]:
-                alive[b] = False
-                n_alive -= 1
-        simulated += n_live
-        disc *= kt.gamma
-        t += 1
-    return returns, disc, simulated, _OK, end_t, end_disc, after_end, last_round
+        ret[b] = r
+        disc[b] = dc
+        code[b] = c
+        taken[b] = k
+        times[b] = tm
+        last[b] = ld
+        end_disc[b] = ed
+    return ret, disc, code, taken, last, end_disc
+
+
+def _episodes_impl(st, keys, words, timers):  # pragma: no cover
+    n = keys.size
+    ret = np.zeros(n)
+    code = np.zeros(n, dtype=np.int64)
+    taken = np.zeros(n, dtype=np.int64)
+    times = np.zeros(n)
+    for e in prange(n):
+        sc = S.scratch(st)
+        idx = np.empty(max(st.n_decisions, 1), dtype=np.int64)
+        w = words[e]
+        tm = timers[e]
+        if S.start(st, w, tm, keys[e], sc) == S.CHAINING:
+            code[e] = S.CHAINING
+            continue
+        r, _, c, k, t, _, _ = play(st, w, tm, keys[e], 0, 0.0, -1, -1, sc, idx)
+        ret[e] = r
+        code[e] = c
+        taken[e] = k
+        times[e] = t
+    return ret, code, taken, times
+
+
+_rollouts_serial = njit(cache=True, nogil=True)(_rollouts_impl)
+_rollouts_parallel = njit(cache=True, nogil=True, parallel=True)(_rollouts_impl)
+_episodes_serial = njit(cache=True, nogil=True)(_episodes_impl)
+_episodes_parallel = njit(cache=True, nogil=True, parallel=True)(_episodes_impl)
+
+
+@njit(cache=True, nogil=True)
+def _failure(st, w, tm, key, steps0, first_d, limit, from_start):  # pragma: no cover
+    """Replay one row that failed to chain: (round it stopped at, last round per rule)."""
+    sc = S.scratch(st)
+    idx = np.empty(max(st.n_decisions, 1), dtype=np.int64)
+    if from_start and S.start(st, w, tm, key, sc) == S.CHAINING:
+        return sc.rounds[0], sc.last_round
+    play(st, w, tm, key, steps0, 0.0, first_d, limit, sc, idx)
+    return sc.rounds[0], sc.last_round
 
 
 # -- the Python side --------------------------------------------------------------------------
 
+_TASKS: weakref.WeakKeyDictionary[FastEngine, StepTask] = weakref.WeakKeyDictionary()
+
+
+def task_for(engine: FastEngine) -> StepTask:
+    """The engine's :class:`~relplan.sim.step.StepTask`, built once per engine."""
+    st = _TASKS.get(engine)
+    if st is None:
+        st = S.step_task(engine)
+        _TASKS[engine] = st
+    return st
+
+
+def use_parallel(n: int, parallel: bool | None) -> bool:
+    """Whether a batch of ``n`` rows runs on all threads (None: when it is worth it)."""
+    if parallel is None:
+        return HAVE_NUMBA and n >= PARALLEL_MIN_ROWS and get_num_threads() > 1
+    return parallel
+
+
+def _chaining_error(engine: FastEngine, st: StepTask, rounds: int, last_round) -> ChainingError:
+    looping = np.flatnonzero(np.asarray(last_round)[: st.n_world] >= rounds - _RECENT_ROUNDS)
+    return ChainingError([engine.world_names[i] for i in looping], st.max_chaining)
+
+
+_NOTICED = False
+
+
+def _notice_compile(*dispatchers) -> None:
+    """One line on the ``relplan`` logger when a loop is about to be compiled."""
+    global _NOTICED
+    if _NOTICED or not HAVE_NUMBA:
+        return
+    _NOTICED = True
+    for d in dispatchers:
+        try:
+            index = d._cache._cache_file._index_path
+        except AttributeError:  # pragma: no cover - another numba's internals
+            return
+        if not os.path.exists(index):
+            log.warning(
+                "compiling the rollout kernel, once per installation, ~%d s "
+                "(run `relplan warmup` to do it ahead)",
+                COMPILE_SECONDS,
+            )
+            return
+
 
 @dataclass
 class KernelResult:
-    returns: np.ndarray  # (B,)
-    disc: float  # the discount after the last step (multiplies the heuristic's tail value)
+    returns: np.ndarray  # (B,) discounted returns of the decisions taken here
+    disc: np.ndarray  # (B,) the discount after each row's last decision (for the tail value)
     simulated: int  # decisions simulated
-    end_t: np.ndarray  # (B,) step at which a row reached success / a dead end, else -1
+    end_t: np.ndarray  # (B,) depth counter at which a row reached success / a dead end, else -1
     end_disc: np.ndarray  # (B,) the discount at that step
-    after_end: np.ndarray  # (B,) bool, the row stayed in the working batch after ending
-
-
-_TASKS: weakref.WeakKeyDictionary[FastEngine, KernelTask] = weakref.WeakKeyDictionary()
 
 
 class RolloutKernel:
-    """The kernel bound to one fast engine (its arrays are built once per engine)."""
+    """The compiled rollouts bound to one fast engine (its tables are built once)."""
 
-    def __init__(self, engine: FastEngine):
+    def __init__(self, engine: FastEngine, parallel: bool | None = None):
         self.engine = engine
-        kt = _TASKS.get(engine)
-        if kt is None:
-            kt = compile_task(engine)
-            _TASKS[engine] = kt
-        self.kt = kt
+        self.st = task_for(engine)
+        self.parallel = parallel
 
     def run(
         self,
         batch: BatchState,
-        rng: np.random.Generator,
+        keys: np.ndarray,
         first: np.ndarray | None,
         depth: int | None,
         depth_done: int,
-        compact_below: float,
     ) -> KernelResult:
-        """Play ``batch``'s rows out in place (see :func:`run_rollouts`)."""
+        """Play ``batch``'s rows out in place: row ``b`` with stream key ``keys[b]``, first
+        decision ``first[b]`` (random when None), then random ones, to the end or until
+        ``depth`` decisions count (``depth_done`` of them already do)."""
+        st = self.st
         n = len(batch)
-        for name, dtype in (
-            ("facts", np.bool_),
-            ("timers", np.float64),
-            ("time", np.float64),
-            ("steps", np.int64),
-            ("last", np.int64),
-            ("success", np.bool_),
-            ("dead_end", np.bool_),
-            ("truncated", np.bool_),
-        ):
-            a = getattr(batch, name)
-            if a.dtype != dtype or not a.flags.c_contiguous or not a.flags.writeable:
-                setattr(batch, name, np.ascontiguousarray(a, dtype=dtype).copy())
+        keys = np.ascontiguousarray(keys, dtype=np.uint64)
+        if keys.shape != (n,):
+            raise ValueError(f"expected {n} stream keys, got {keys.shape}")
         if first is None:
-            first_arr = np.zeros(n, dtype=np.int64)
+            first_arr = np.full(n, -1, dtype=np.int64)
         else:
             first_arr = np.ascontiguousarray(first, dtype=np.int64)
             if first_arr.shape != (n,):
                 raise ValueError(f"expected {n} first decisions, got {first_arr.shape}")
-            if n and (first_arr.min() < 0 or first_arr.max() >= self.kt.n_decisions):
-                raise ValueError(f"decision index out of range 0..{self.kt.n_decisions - 1}")
-        bits = rng.bit_generator
-        # numpy's default bit generator: the kernel runs it on a copy of its state, skipping
-        # unused draws, and writes the state back (any other generator: drawn one by one)
-        state = bits.state if type(bits) is np.random.PCG64 else None
-        if state is not None:
-            s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
-            pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
-        else:
-            pcg = np.empty(0, dtype=np.uint64)
-        returns, disc, simulated, status, end_t, end_disc, after_end, last_round = run_rollouts(
-            self.kt,
-            batch.facts,
-            batch.timers,
-            batch.time,
-            batch.steps,
-            batch.last,
-            batch.success,
-            batch.dead_end,
-            batch.truncated,
-            first_arr,
-            first is not None,
-            -1 if depth is None else int(depth),
-            int(depth_done),
-            float(compact_below),
-            rng,
-            pcg,
+            if n and (first_arr.min() < 0 or first_arr.max() >= st.n_decisions):
+                raise ValueError(f"decision index out of range 0..{st.n_decisions - 1}")
+        limit = -1 if depth is None else max(int(depth) - int(depth_done), 0)
+        live = np.flatnonzero(~batch.done)
+        words, tim = S.encode(st, batch.facts[live], batch.timers[live])
+        steps = np.ascontiguousarray(batch.steps[live], dtype=np.int64)
+        times = np.ascontiguousarray(batch.time[live], dtype=np.float64)
+        saved = (words.copy(), tim.copy())
+        fn = _rollouts_parallel if use_parallel(live.size, self.parallel) else _rollouts_serial
+        _notice_compile(fn)
+        ret, disc, code, taken, last, end_disc = fn(
+            st, words, tim, steps, times, keys[live], first_arr[live], limit
         )
-        if state is not None:
-            state["state"]["state"] = (int(pcg[0]) << 64) | int(pcg[1])
-            bits.state = state
-        if status == _CHAINING:
-            rounds = int(simulated)
-            looping = np.flatnonzero(last_round >= rounds - _RECENT_ROUNDS)
-            raise ChainingError([self.engine.world_names[i] for i in looping], self.kt.max_chaining)
-        return KernelResult(returns, float(disc), int(simulated), end_t, end_disc, after_end)
+        failed = np.flatnonzero(code == S.CHAINING)
+        if failed.size:
+            i = int(failed[0])
+            b = live[i]
+            rounds, last_round = _failure(
+                st, saved[0][i], saved[1][i], keys[b], steps[i], first_arr[b], limit, False
+            )
+            raise _chaining_error(self.engine, st, int(rounds), last_round)
+        facts = np.empty((live.size, st.n_facts), dtype=np.bool_)
+        timers = np.empty((live.size, st.n_facts), dtype=np.float64)
+        S.decode(st, words, tim, facts, timers)
+        batch.facts[live] = facts
+        batch.timers[live] = timers
+        moved = taken > 0
+        batch.time[live] = times
+        batch.steps[live] = steps + taken
+        batch.last[live[moved]] = last[moved]
+        batch.success[live] = code == S.SUCCESS
+        batch.dead_end[live] = code == S.DEAD_END
+        batch.truncated[live] = (code == S.HORIZON) | (code == STUCK)
+        returns = np.zeros(n)
+        returns[live] = ret
+        disc_all = np.ones(n)
+        disc_all[live] = disc
+        end_t = np.full(n, -1, dtype=np.int64)
+        ended = (code == S.SUCCESS) | (code == S.DEAD_END)
+        end_t[live[ended]] = int(depth_done) + taken[ended] - 1
+        end_disc_all = np.zeros(n)
+        end_disc_all[live] = end_disc
+        return KernelResult(returns, disc_all, int(taken.sum()), end_t, end_disc_all)
 
 
-def kernel_for(engine: object) -> RolloutKernel | None:
+@dataclass
+class EpisodeArrays:
+    """The outcome of :func:`random_episodes`, one entry per episode."""
+
+    returns: np.ndarray
+    code: np.ndarray  # SUCCESS, DEAD_END, HORIZON or STUCK
+    decisions: np.ndarray
+    time: np.ndarray
+
+
+def random_episodes(
+    engine: FastEngine, keys: np.ndarray, parallel: bool | None = None
+) -> EpisodeArrays:
+    """Random-policy episodes from the start state, episode ``e`` on stream ``keys[e]``."""
+    st = task_for(engine)
+    keys = np.ascontiguousarray(keys, dtype=np.uint64)
+    words, tim = S.initial(st, keys.size)
+    fn = _episodes_parallel if use_parallel(keys.size, parallel) else _episodes_serial
+    _notice_compile(fn)
+    ret, code, taken, times = fn(st, keys, words, tim)
+    failed = np.flatnonzero(code == S.CHAINING)
+    if failed.size:
+        w, t = S.initial(st, 1)
+        rounds, last_round = _failure(st, w[0], t[0], keys[failed[0]], 0, -1, -1, True)
+        raise _chaining_error(engine, st, int(rounds), last_round)
+    return EpisodeArrays(ret, code, taken, times)
+
+
+def kernel_for(engine: object, parallel: bool | None = None) -> RolloutKernel | None:
     """A kernel for ``engine`` when it is the fast engine and numba is installed."""
     if HAVE_NUMBA and isinstance(engine, FastEngine):
-        return RolloutKernel(engine)
+        return RolloutKernel(engine, parallel)
     return None
+
+
+WARMUP_RULES = """
+domain warmup
+types { item }
+objects { A, B : item }
+predicates { (ready item) (done item) }
+activities { (work item) }
+options { wait = on horizon = 6 }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule begin { I: item { (ready I) (work I)! (done I)! } { (work I)=1.0 } }
+Rule finish { I: item { (Terminate work I) } { (Terminate work I)! (work I)! (done I) }
+  { (Terminate work I)! (work I)! } p=[.5 .5] }
+start { (ready A) (ready B) }
+goal { (done A) (done B) }
+"""
+
+
+def warmup() -> float:
+    """Compile (or load from numba's cache) every loop of the compiled engine; returns the
+    seconds it took. ``relplan warmup`` calls it once after installation."""
+    t0 = time.perf_counter()
+    if not HAVE_NUMBA:
+        return 0.0
+    from relplan.ground import ground
+    from relplan.lang.load import load_text
+
+    result = load_text(WARMUP_RULES, name="warmup.rules")
+    assert result.domain is not None, [d.headline() for d in result.diagnostics]
+    engine = FastEngine(ground(result.domain))
+    keys = np.arange(1, 9, dtype=np.uint64)
+    for parallel in (False, True):
+        random_episodes(engine, keys, parallel)
+        kernel = RolloutKernel(engine, parallel)
+        batch = engine.reset(8, np.random.default_rng(0))
+        kernel.run(batch, keys, None, None, 0)
+        kernel.run(engine.reset(8, np.random.default_rng(0)), keys, np.zeros(8, np.int64), 2, 0)
+    st = task_for(engine)
+    w, tm = S.initial(st, 1)
+    sc = S.scratch(st)
+    S.start(st, w[0], tm[0], keys[0], sc)
+    idx = np.empty(st.n_decisions, dtype=np.int64)
+    S.applicable_list(st, w[0], idx)
+    d = S.policy_choice(st, w[0], idx, keys[0], 1)
+    S.step(st, w[0], tm[0], d, keys[0], 1, sc)
+    _failure(st, w[0], tm[0], keys[0], 0, -1, 1, True)
+    return time.perf_counter() - t0

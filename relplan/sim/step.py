@@ -117,6 +117,12 @@ class StepTask(NamedTuple):
     dec_thr: np.ndarray  # (D, k) cumulative outcome probabilities, +inf padded
     world_thr: np.ndarray
     world_random: np.ndarray  # (R,) bool: the rule has more than one outcome
+    # a positive literal of each world rule (its trigger; bit 0: the rule has none): a rule
+    # whose trigger is absent cannot fire, and a state with none of the triggers fires none
+    trig_word: np.ndarray  # (R,) int64
+    trig_bit: np.ndarray  # (R,) uint64
+    trig_mask: np.ndarray  # (W,) uint64, every trigger
+    untriggered: int  # world rules without a positive literal (checked every round)
     timer_word: np.ndarray  # (T,) word and bit of each slot's activity fact
     timer_bit: np.ndarray
     term_word: np.ndarray  # (T,) word and bit of each slot's Terminate fact
@@ -205,6 +211,22 @@ def step_task(engine: FastEngine) -> StepTask:
     term = np.asarray(engine.term_of, dtype=np.int64)
     init_timers = np.asarray(engine.init_timers, dtype=np.float64)[tf] if tf.size else np.zeros(0)
     R = len(task.world_rules)
+    # triggers: a Terminate fact when the rule has one (true for one step only), else its
+    # first positive literal
+    ends = set(task.terminates.values())
+    trig_word = np.zeros(R, dtype=np.int64)
+    trig_bit = np.zeros(R, dtype=np.uint64)
+    trig_mask = np.zeros(W, dtype=np.uint64)
+    untriggered = 0
+    for r in task.world_rules:
+        pos = sorted(set(r.pre_pos) - set(r.pre_neg))
+        if not pos or set(r.pre_pos) & set(r.pre_neg):
+            untriggered += 1  # (a contradictory rule never fires; it is checked anyway)
+            continue
+        f = next((x for x in pos if x in ends), pos[0])
+        trig_word[r.index] = f >> 6
+        trig_bit[r.index] = np.uint64(1 << (f & 63))
+        trig_mask[f >> 6] |= np.uint64(1 << (f & 63))
     return StepTask(
         n_facts=F,
         n_words=W,
@@ -249,6 +271,10 @@ def step_task(engine: FastEngine) -> StepTask:
             ],
             dtype=np.bool_,
         ),
+        trig_word=trig_word,
+        trig_bit=trig_bit,
+        trig_mask=trig_mask,
+        untriggered=untriggered,
         timer_word=(tf >> 6).astype(np.int64),
         timer_bit=np.array([1 << (f & 63) for f in timer_cols], dtype=np.uint64),
         term_word=(term >> 6).astype(np.int64),
@@ -305,7 +331,7 @@ _SH32 = np.uint64(32)
 _INV53 = 1.0 / 9007199254740992.0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def draw(key, t, slot):  # pragma: no cover - compiled
     """u(key, t << 32 | slot): SplitMix64 at that counter, as a float64 in [0, 1)."""
     c = (np.uint64(t) << _SH32) | np.uint64(slot)
@@ -329,7 +355,7 @@ def scratch(st):  # pragma: no cover - compiled
     )
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def holds(pos, neg, c, words):  # pragma: no cover - compiled
     """Conjunction ``c`` of the masks ``pos``/``neg`` holds in ``words``."""
     for w in range(words.size):
@@ -340,8 +366,8 @@ def holds(pos, neg, c, words):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, nogil=True)
-def applicable_list(st, words, idx):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _applicable_list(st, words, idx):  # pragma: no cover - compiled
     """The applicable decisions in index order into ``idx[:n]``; returns ``n``."""
     n = 0
     for d in range(st.n_decisions):
@@ -351,21 +377,21 @@ def applicable_list(st, words, idx):  # pragma: no cover - compiled
     return n
 
 
-@njit(cache=True, nogil=True)
-def policy_choice(st, words, idx, key, t):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _policy_choice(st, words, idx, key, t):  # pragma: no cover - compiled
     """The random policy's decision at step counter ``t`` (slot 0); -1 if none."""
-    n = applicable_list(st, words, idx)
+    n = _applicable_list(st, words, idx)
     if n == 0:
         return -1
     return idx[int(draw(key, t, SLOT_POLICY) * n)]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def is_goal(st, words):  # pragma: no cover - compiled
     return st.goal_col >= 0 and holds(st.cond_pos, st.cond_neg, st.goal_col, words)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def is_dead_end(st, words):  # pragma: no cover - compiled
     for c in range(st.dead_lo, st.dead_hi):
         if holds(st.cond_pos, st.cond_neg, c, words):
@@ -373,7 +399,7 @@ def is_dead_end(st, words):  # pragma: no cover - compiled
     return False
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def _outcome(thr, rule, u):  # pragma: no cover - compiled
     """How many cumulative thresholds are <= u (the engine's outcome choice)."""
     k = 0
@@ -383,32 +409,34 @@ def _outcome(thr, rule, u):  # pragma: no cover - compiled
     return k
 
 
-@njit(cache=True, nogil=True)
-def wait(st, words, timers):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _wait(st, words, timers):  # pragma: no cover - compiled
     """WAIT: advance to the next activity end; returns the time that passed."""
+    tw, tb = st.timer_word, st.timer_bit
     w = np.inf
-    for s in range(st.n_timers):
-        if (words[st.timer_word[s]] & st.timer_bit[s]) != _U0 and timers[s] > 0:
+    for s in range(tw.size):
+        if (words[tw[s]] & tb[s]) != _U0 and timers[s] > 0:
             if timers[s] < w:
                 w = timers[s]
     if np.isinf(w):
         return IDLE_WAIT
-    for s in range(st.n_timers):
-        if (words[st.timer_word[s]] & st.timer_bit[s]) != _U0 and timers[s] > 0:
+    ew, eb = st.term_word, st.term_bit
+    for s in range(tw.size):
+        if (words[tw[s]] & tb[s]) != _U0 and timers[s] > 0:
             left = timers[s] - w
             if left <= EPS:
                 timers[s] = 0.0
-                words[st.term_word[s]] |= st.term_bit[s]
+                words[ew[s]] |= eb[s]
             else:
                 timers[s] = left
     return w
 
 
-@njit(cache=True, nogil=True)
-def apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
     """Decision ``d``'s effect (outcome chosen by ``u``) or WAIT; returns the duration."""
     if st.has_wait and d == 0:
-        return wait(st, words, timers)
+        return _wait(st, words, timers)
     e = st.dec_eff0[d]
     if st.dec_thr.shape[1] > 0:
         e += _outcome(st.dec_thr, d, u)
@@ -421,8 +449,8 @@ def apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
     return 0.0
 
 
-@njit(cache=True, nogil=True)
-def chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
     """Forward-chain world rules until a round changes nothing. Returns LIVE, or CHAINING
     when a round past ``max_chaining`` still had firing rules (see :class:`Scratch`)."""
     R = st.n_world
@@ -430,15 +458,27 @@ def chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
     fire = sc.fire
     rounds = 0
     while True:
+        if st.untriggered == 0:
+            any_trigger = False
+            for w in range(W):
+                if (words[w] & st.trig_mask[w]) != _U0:
+                    any_trigger = True
+                    break
+            if not any_trigger:
+                return LIVE
         nf = 0
         for r in range(R):
+            b = st.trig_bit[r]
+            if b != _U0 and (words[st.trig_word[r]] & b) == _U0:
+                continue
             if holds(st.world_pos, st.world_neg, r, words):
                 fire[nf] = r
                 nf += 1
         if nf == 0:
             return LIVE
         if rounds == 0:
-            sc.last_round[:] = -(1 << 30)
+            for r in range(R):
+                sc.last_round[r] = -(1 << 30)
         for k in range(nf):
             sc.last_round[fire[k]] = rounds
         if rounds > st.max_chaining:
@@ -495,8 +535,8 @@ def chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
         rounds += 1
 
 
-@njit(cache=True, nogil=True)
-def reward_of(st, words, duration, success, dead):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _reward_of(st, words, duration, success, dead):  # pragma: no cover - compiled
     """The reward of reaching ``words`` after a decision that took ``duration``."""
     r = -st.step_cost - st.time_cost * duration
     for j in range(st.term_lo.size):
@@ -511,15 +551,15 @@ def reward_of(st, words, duration, success, dead):  # pragma: no cover - compile
     return r
 
 
-@njit(cache=True, nogil=True)
-def step(st, words, timers, d, key, t, sc):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _step(st, words, timers, d, key, t, sc):  # pragma: no cover - compiled
     """Take decision ``d`` at step counter ``t`` (= steps + 1): (reward, duration, status)."""
-    duration = apply_decision(st, words, timers, d, draw(key, t, SLOT_OUTCOME))
-    if chain(st, words, timers, key, t, sc) == CHAINING:
+    duration = _apply_decision(st, words, timers, d, draw(key, t, SLOT_OUTCOME))
+    if _chain(st, words, timers, key, t, sc) == CHAINING:
         return 0.0, duration, CHAINING
     ok = is_goal(st, words)
     dead = (not ok) and is_dead_end(st, words)
-    r = reward_of(st, words, duration, ok, dead)
+    r = _reward_of(st, words, duration, ok, dead)
     if ok:
         return r, duration, SUCCESS
     if dead:
@@ -529,9 +569,64 @@ def step(st, words, timers, d, key, t, sc):  # pragma: no cover - compiled
     return r, duration, LIVE
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _start(st, words, timers, key, sc):  # pragma: no cover - compiled
+    """The start state into ``words``/``timers``: the start facts, chained at ``t = 0``."""
+    for w in range(st.n_words):
+        words[w] = st.init_words[w]
+    for s in range(st.n_timers):
+        timers[s] = st.init_timers[s]
+    return _chain(st, words, timers, key, 0, sc)
+
+
+# The API: each function called from other compiled code (the ``_`` versions above are
+# inlined into the kernel's loops; a call passes ``st`` by value, which costs ~40 ns).
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def applicable_list(st, words, idx):  # pragma: no cover - compiled
+    """The applicable decisions in index order into ``idx[:n]``; returns ``n``."""
+    return _applicable_list(st, words, idx)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def policy_choice(st, words, idx, key, t):  # pragma: no cover - compiled
+    """The random policy's decision at step counter ``t`` (slot 0); -1 if none."""
+    return _policy_choice(st, words, idx, key, t)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def wait(st, words, timers):  # pragma: no cover - compiled
+    """WAIT: advance to the next activity end; returns the time that passed."""
+    return _wait(st, words, timers)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
+    """Decision ``d``'s effect (outcome chosen by ``u``) or WAIT; returns the duration."""
+    return _apply_decision(st, words, timers, d, u)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
+    """Forward-chain world rules until a round changes nothing. Returns LIVE, or CHAINING
+    when a round past ``max_chaining`` still had firing rules (see :class:`Scratch`)."""
+    return _chain(st, words, timers, key, t, sc)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def reward_of(st, words, duration, success, dead):  # pragma: no cover - compiled
+    """The reward of reaching ``words`` after a decision that took ``duration``."""
+    return _reward_of(st, words, duration, success, dead)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def step(st, words, timers, d, key, t, sc):  # pragma: no cover - compiled
+    """Take decision ``d`` at step counter ``t`` (= steps + 1): (reward, duration, status)."""
+    return _step(st, words, timers, d, key, t, sc)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
 def start(st, words, timers, key, sc):  # pragma: no cover - compiled
     """The start state into ``words``/``timers``: the start facts, chained at ``t = 0``."""
-    words[:] = st.init_words
-    timers[:] = st.init_timers
-    return chain(st, words, timers, key, 0, sc)
+    return _start(st, words, timers, key, sc)

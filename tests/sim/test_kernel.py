@@ -1,6 +1,8 @@
-"""The numba rollout kernel against the numpy rollout loop: bit-for-bit the same returns,
-final states, simulated-step counts and generator state, on every domain, the engine's
-edge cases and randomly generated domains (chaining loops included)."""
+"""The compiled engine (relplan.sim.kernel) against the numpy engine and the reference
+interpreter on the same counter-based streams: bit-for-bit the same rollouts (returns,
+final states, simulated-step counts, generator use) and random episodes, on every domain,
+the engine's edge cases and random domains (chaining loops included); the same results on
+one thread or all of them and in any batch."""
 
 from __future__ import annotations
 
@@ -10,25 +12,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("numba")
+numba = pytest.importorskip("numba")
 
 from testsupport import DOMAINS, load_task, whole_tasks  # noqa: E402
 
 from relplan.plan.mc import RolloutOptions, Rollouts, rollout_task  # noqa: E402
 from relplan.plan.protocol import uniform_choice  # noqa: E402
-from relplan.sim.batch import BatchState  # noqa: E402
+from relplan.sim.batch import BatchState, ReferenceBatch  # noqa: E402
 from relplan.sim.engine import FastEngine  # noqa: E402
+from relplan.sim.episodes import run_random_episodes  # noqa: E402
 from relplan.sim.kernel import (  # noqa: E402
-    _MASK64,
     HAVE_NUMBA,
     RolloutKernel,
-    _pcg_double,
-    _pcg_jumps,
-    _pcg_skip,
-    compile_task,
     kernel_for,
+    random_episodes,
+    task_for,
+    warmup,
 )
 from relplan.sim.reference import ChainingError  # noqa: E402
+from relplan.sim.streams import CounterDraws, choose_kth, stream_keys  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 EDGE = HERE / "fixtures" / "edge-cases.rules"
@@ -48,14 +50,16 @@ def _random_domains():
 
 def mixed_batch(engine: FastEngine, n: int, seed: int) -> BatchState:
     """``n`` varied states: random walks of different lengths (some rows already done)."""
+    keys = stream_keys(seed, n)
+    bs = engine.reset(n, CounterDraws(keys, 0))
     rng = np.random.default_rng(seed)
-    bs = engine.reset(n, rng)
     for _ in range(int(rng.integers(0, 6))):
         app = engine.applicable(bs)
         bs.truncated |= ~bs.done & ~app.any(1)
         if bs.done.all():
             break
-        engine.step(bs, uniform_choice(app, rng), rng)
+        draws = CounterDraws(keys, bs.steps + 1)
+        engine.step(bs, choose_kth(app, draws.policy(n)), draws)
     return bs
 
 
@@ -66,29 +70,32 @@ def compare(
     seed: int,
     first: np.ndarray | None = None,
     depth_done: int = 0,
-    bits: type[np.random.BitGenerator] = np.random.PCG64,
 ) -> str:
-    """Run the rollouts both ways from copies of ``batch``; assert everything is equal."""
-    numpy_loop = Rollouts(engine, options)
-    kernel = Rollouts(engine, options, kernel=RolloutKernel(engine))
-    b1, b2 = batch.copy(), batch.copy()
-    r1, r2 = np.random.Generator(bits(seed)), np.random.Generator(bits(seed))
+    """Run the rollouts in the numpy loop and in the kernel (serial and parallel) from
+    copies of ``batch``; assert everything is equal."""
+    runs = [
+        Rollouts(engine, options),
+        Rollouts(engine, options, kernel=RolloutKernel(engine, parallel=False)),
+        Rollouts(engine, options, kernel=RolloutKernel(engine, parallel=True)),
+    ]
+    batches = [batch.copy() for _ in runs]
+    rngs = [np.random.default_rng(seed) for _ in runs]
     outcome = []
-    for rollouts, b, r in ((numpy_loop, b1, r1), (kernel, b2, r2)):
+    for rollouts, b, r in zip(runs, batches, rngs, strict=True):
         try:
             outcome.append(rollouts.run(b, r, first=first, depth_done=depth_done))
         except ChainingError as exc:
-            outcome.append(str(exc))
-    if isinstance(outcome[0], str) or isinstance(outcome[1], str):
-        assert outcome[0] == outcome[1]  # both raise, naming the same rules
+            outcome.append(exc)
+    if any(isinstance(o, ChainingError) for o in outcome):
+        assert all(isinstance(o, ChainingError) for o in outcome), outcome
+        assert outcome[1].rules == outcome[2].rules  # the kernel names the same rules
         return "loop"
-    assert np.array_equal(outcome[0], outcome[1])
-    # the same bits, -0.0 included
-    assert outcome[0].tobytes() == outcome[1].tobytes()
-    for f in FIELDS:
-        assert np.array_equal(getattr(b1, f), getattr(b2, f)), f
-    assert numpy_loop.steps_simulated == kernel.steps_simulated
-    assert r1.random() == r2.random(), "the generators were advanced differently"
+    for o, b, rollouts in zip(outcome[1:], batches[1:], runs[1:], strict=True):
+        assert o.tobytes() == outcome[0].tobytes()  # the same bits, -0.0 included
+        for f in FIELDS:
+            assert np.array_equal(getattr(batches[0], f), getattr(b, f)), f
+        assert rollouts.steps_simulated == runs[0].steps_simulated
+    assert len({r.random() for r in rngs}) == 1, "the generators were used differently"
     return "ok"
 
 
@@ -98,10 +105,10 @@ def test_numba_is_used() -> None:
     engine = FastEngine(task)
     assert kernel_for(engine) is not None
     assert kernel_for(object()) is None  # the reference interpreter gets no kernel
-    # the arrays are built once per engine
-    assert RolloutKernel(engine).kt is RolloutKernel(engine).kt
-    kt = compile_task(engine)
-    assert kt.n_decisions == task.n_decisions and kt.n_world == len(task.world_rules)
+    # the tables are built once per engine
+    assert RolloutKernel(engine).st is RolloutKernel(engine).st is task_for(engine)
+    st = task_for(engine)
+    assert st.n_decisions == task.n_decisions and st.n_world == len(task.world_rules)
 
 
 @pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: str(p.relative_to(DOMAINS)))
@@ -128,33 +135,6 @@ def test_kernel_matches_numpy_loop_with_first_actions(path: Path) -> None:
     assert compare(engine, batch, RolloutOptions(), 3, first=first) == "ok"
     no_dead = FastEngine(rollout_task(task, RolloutOptions(rollout_dead_ends=False)))
     assert compare(no_dead, batch, RolloutOptions(), 4, first=first) == "ok"
-
-
-@pytest.mark.parametrize("bits", [np.random.MT19937, np.random.PCG64DXSM, np.random.Philox])
-def test_kernel_matches_numpy_loop_with_other_bit_generators(bits) -> None:
-    # drawn one by one through numba's Generator.random() (PCG64 is skipped ahead instead)
-    for name in ("toolbox.rules", "kitchen.rules"):
-        engine = FastEngine(load_task(DOMAINS / name))
-        for seed in range(2):
-            batch = mixed_batch(engine, 20, seed)
-            assert compare(engine, batch, RolloutOptions(), seed, bits=bits) == "ok"
-            assert compare(engine, batch, RolloutOptions(depth=2), seed, bits=bits) == "ok"
-
-
-def _skip_then_draw(rng: np.random.Generator, k: int) -> float:
-    state = rng.bit_generator.state["state"]
-    s, inc = int(state["state"]), int(state["inc"])
-    pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
-    _pcg_skip(pcg, _pcg_jumps(pcg), k)
-    return float(_pcg_double(pcg))
-
-
-@pytest.mark.parametrize("k", [0, 1, 2, 3, 64, 1000, 39 * 1000 + 5, 123_457])
-def test_pcg64_skip_ahead_equals_drawing(k: int) -> None:
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        got = _skip_then_draw(rng, k)
-        assert got == rng.random(k + 1)[-1]
 
 
 EDGE_VARIANTS = {
@@ -184,16 +164,82 @@ def test_kernel_matches_numpy_loop_on_random_domains() -> None:
     gen = _random_domains()
     results = []
     for seed in range(40):
-        task = gen.task_of(seed)
-        engine = FastEngine(task)
-        try:
-            batch = mixed_batch(engine, 16, seed)
-        except ChainingError:
-            results.append("reset-loop")
-            continue
-        results.append(compare(engine, batch, RolloutOptions(), seed))
+        engine = FastEngine(gen.task_of(seed))
+        result = "reset-loop"
+        for k in range(3):  # a domain that loops at the start may loop later for other keys
+            try:
+                batch = mixed_batch(engine, 16, seed + 100 * k)
+            except ChainingError:
+                continue
+            result = compare(engine, batch, RolloutOptions(), seed)
+            break
+        results.append(result)
     assert results.count("ok") >= 20
     assert "loop" in results, "some random domain should loop inside the rollouts"
+
+
+def test_a_rollout_does_not_depend_on_its_batch_or_the_threads() -> None:
+    engine = FastEngine(load_task(DOMAINS / "toolbox-horizon.rules"))
+    root = engine.reset(1, np.random.default_rng(0))
+    keys = stream_keys(77, 64)
+    whole = root.take(np.zeros(64, dtype=np.int64))
+    ret = RolloutKernel(engine, parallel=True).run(whole, keys, None, None, 0).returns
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = root.take(np.zeros(64, dtype=np.int64))
+        ret1 = RolloutKernel(engine, parallel=True).run(one, keys, None, None, 0).returns
+    finally:
+        numba.set_num_threads(threads)
+    assert ret1.tobytes() == ret.tobytes()
+    for b in (0, 17, 63):  # row b alone, with its key, is the same rollout
+        alone = root.copy()
+        r = RolloutKernel(engine, parallel=False).run(alone, keys[b : b + 1], None, None, 0)
+        assert r.returns[0] == ret[b]
+        for f in FIELDS:
+            assert np.array_equal(getattr(alone, f)[0], getattr(whole, f)[b]), f
+        for f in FIELDS:
+            assert np.array_equal(getattr(one, f)[b], getattr(whole, f)[b]), f
+    assert len(set(ret.tolist())) > 3  # the rollouts differ from each other
+
+
+def episodes_json(episodes) -> list[dict[str, object]]:
+    return [{**e.to_json(), "stuck": e.stuck, "truncated": e.truncated} for e in episodes]
+
+
+@pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: str(p.relative_to(DOMAINS)))
+def test_random_episodes_agree_across_engines(path: Path) -> None:
+    task = load_task(path)
+    engine = FastEngine(task)
+    compiled = run_random_episodes(engine, 300, seed=4, compiled=True)
+    numpy_engine = run_random_episodes(engine, 300, seed=4, compiled=False)
+    assert episodes_json(compiled) == episodes_json(numpy_engine)
+    reference = run_random_episodes(ReferenceBatch(task), 40, seed=4)
+    assert episodes_json(reference) == episodes_json(compiled[:40])
+    # a prefix of the episodes is the same whatever the count (no batch effects)
+    assert episodes_json(run_random_episodes(engine, 7, seed=4)) == episodes_json(compiled[:7])
+    serial = random_episodes(engine, stream_keys(123, 50), parallel=False)
+    parallel = random_episodes(engine, stream_keys(123, 50), parallel=True)
+    assert serial.returns.tobytes() == parallel.returns.tobytes()
+    assert np.array_equal(serial.decisions, parallel.decisions)
+
+
+def test_random_episodes_on_edge_cases_and_random_domains() -> None:
+    tasks = [load_task(EDGE, v(EDGE.read_text("utf-8"))) for v in EDGE_VARIANTS.values()]
+    gen = _random_domains()
+    tasks += [gen.task_of(seed) for seed in range(40)]
+    results = []
+    for task in tasks:
+        engine = FastEngine(task)
+        got = []
+        for compiled in (True, False):
+            try:
+                got.append(episodes_json(run_random_episodes(engine, 64, 9, compiled=compiled)))
+            except ChainingError:
+                got.append("loop")
+        assert got[0] == got[1]
+        results.append("loop" if got[0] == "loop" else "ok")
+    assert results.count("ok") >= 20 and "loop" in results
 
 
 LOOP_ON_DEMAND = """
@@ -217,19 +263,27 @@ def test_kernel_raises_the_engines_chaining_error() -> None:
     batch = engine.reset(8, np.random.default_rng(0))
     first = np.full(8, task.decision_index("go X"), dtype=np.int64)
     assert compare(engine, batch, RolloutOptions(), 1, first=first) == "loop"
-    with pytest.raises(ChainingError) as exc:
-        Rollouts(engine, RolloutOptions(), kernel=RolloutKernel(engine)).run(
-            batch.copy(), np.random.default_rng(1), first=first
-        )
-    assert set(exc.value.rules) == {"turn_on X", "turn_off X"}
+    for parallel in (False, True):
+        with pytest.raises(ChainingError) as exc:
+            Rollouts(engine, RolloutOptions(), kernel=RolloutKernel(engine, parallel)).run(
+                batch.copy(), np.random.default_rng(1), first=first
+            )
+        assert set(exc.value.rules) == {"turn_on X", "turn_off X"}
 
 
-def test_kernel_rejects_bad_first_decisions() -> None:
+def test_kernel_rejects_bad_first_decisions_and_keys() -> None:
     task = load_task(DOMAINS / "toolbox.rules")
     engine = FastEngine(task)
     batch = engine.reset(3, np.random.default_rng(0))
     kernel = RolloutKernel(engine)
+    keys = stream_keys(0, 3)
     with pytest.raises(ValueError, match="out of range"):
-        kernel.run(batch, np.random.default_rng(0), np.array([0, 1, 999]), None, 0, 0.5)
+        kernel.run(batch, keys, np.array([0, 1, 999]), None, 0)
     with pytest.raises(ValueError, match="first decisions"):
-        kernel.run(batch, np.random.default_rng(0), np.array([0, 1]), None, 0, 0.5)
+        kernel.run(batch, keys, np.array([0, 1]), None, 0)
+    with pytest.raises(ValueError, match="stream keys"):
+        kernel.run(batch, keys[:2], None, None, 0)
+
+
+def test_warmup_compiles_everything() -> None:
+    assert warmup() > 0.0
