@@ -17,6 +17,7 @@ from relplan.lang.load import load_file
 from relplan.sim import SIMULATORS, make_simulator
 from relplan.sim.episodes import Episode, run_random_episodes, summary
 from relplan.sim.reference import ChainingError
+from relplan.sim.step import HAVE_NUMBA
 
 
 class Policy(StrEnum):
@@ -24,11 +25,13 @@ class Policy(StrEnum):
 
 
 class Engine(StrEnum):
+    auto = "auto"
+    numba = "numba"
     fast = "fast"
     reference = "reference"
 
 
-assert set(Engine) == set(SIMULATORS), "the --engine choices follow relplan.sim.SIMULATORS"
+assert set(SIMULATORS) <= set(Engine), "the --engine choices follow relplan.sim.SIMULATORS"
 
 
 @app.command("simulate")
@@ -43,7 +46,12 @@ def simulate_command(
         False, "--trace", help="Show every decision with the facts it added and removed."
     ),
     format: Format = typer.Option(Format.text, "--format", help="text or json."),
-    engine: Engine = typer.Option(Engine.fast, "--engine", help="fast or reference."),
+    engine: Engine = typer.Option(
+        Engine.auto,
+        "--engine",
+        help="auto (the compiled engine when numba is installed, else fast), numba, "
+        "fast (numpy) or reference; all give the same episodes.",
+    ),
     max_groundings: int = typer.Option(
         DEFAULT_MAX_GROUNDINGS, "--max-groundings", help="Grounding limit per rule."
     ),
@@ -52,10 +60,19 @@ def simulate_command(
     outcome (success / dead end / horizon), decisions, time and return, then a summary."""
     if episodes < 1:
         raise fail(f"--episodes must be at least 1 (got {episodes})", "e.g. --episodes 100")
+    if engine is Engine.numba and not HAVE_NUMBA:
+        raise fail(
+            "--engine numba needs the numba package",
+            "pip install numba, or use --engine fast (the same episodes, slower)",
+        )
     task = ground_or_exit(file, max_groundings)
-    sim = make_simulator(task, engine.value)
+    sim = make_simulator(task, "fast" if engine in (Engine.auto, Engine.numba) else engine.value)
+    # the compiled engine keeps no trace: --trace runs on the numpy engine (same episodes)
+    compiled = None if engine is Engine.auto else engine is Engine.numba
+    if trace:
+        compiled = False
     try:
-        results = run_random_episodes(sim, episodes, seed, trace=trace)
+        results = run_random_episodes(sim, episodes, seed, trace=trace, compiled=compiled)
     except ChainingError as exc:
         _chaining_diagnostic(file, task, exc)
         raise typer.Exit(1) from None
@@ -67,31 +84,32 @@ def simulate_command(
 
 
 def _print_text(results: list[Episode]) -> None:
+    # one write for all lines: printing 20,000 lines through rich took longer than
+    # simulating them
+    lines = []
     for i, e in enumerate(results, 1):
-        out.print(
+        lines.append(
             f"episode {i}: {e.outcome} after {e.decisions} decisions, "
-            f"time {e.time:g}, return {e.ret:g}",
-            markup=False,
+            f"time {e.time:g}, return {e.ret:g}"
         )
         for k, s in enumerate(e.trace or (), 1):
             change = " ".join([*(f"+{f}" for f in s.added), *(f"-{f}" for f in s.removed)])
-            out.print(
-                f"  {k:4d}. {s.decision:<36} t={s.time:<6g} r={s.reward:<6g} {change}",
-                markup=False,
-            )
-    data = summary(results)
+            lines.append(f"  {k:4d}. {s.decision:<36} t={s.time:<6g} r={s.reward:<6g} {change}")
     n = len(results)
+    total = sum(e.decisions for e in results)
+    successes = sum(e.success for e in results)
     dead = sum(e.dead_end for e in results)
     stuck = sum(e.stuck for e in results)
     horizon = sum(e.truncated and not e.stuck for e in results)
-    out.print(
-        f"{n} episodes: success rate {data['success_rate']:.3f} "
-        f"({sum(e.success for e in results)} success, {dead} dead end, {horizon} horizon"
+    lines.append(
+        f"{n} episodes: success rate {successes / n:.3f} "
+        f"({successes} success, {dead} dead end, {horizon} horizon"
         + (f", {stuck} without an applicable decision" if stuck else "")
         + "), "
-        f"mean decisions {data['mean_decisions']:.2f}, total decisions {data['total_decisions']}",
-        markup=False,
+        f"mean decisions {total / n:.2f}, total decisions {total}"
     )
+    out.file.write("\n".join(lines) + "\n")
+    out.file.flush()
 
 
 def _chaining_diagnostic(file: Path, task: GroundTask, exc: ChainingError) -> None:
