@@ -21,7 +21,7 @@ DOMAIN = str(DOMAINS / "toolbox.rules")
 CONFIG = f"""
 name = "twin"
 domain = "{DOMAIN}"
-seed = 3
+seed = 0
 
 [datasets.train]
 rollouts = 10
@@ -30,7 +30,7 @@ rollout_horizon = 20
 
 [datasets.test]
 rollouts = 10
-states = 10
+states = 16
 rollout_horizon = 20
 twin = true
 
