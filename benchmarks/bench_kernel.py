@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tarfile
@@ -112,7 +113,7 @@ print(json.dumps({{"decisions": done, "per_wall_s": done / wall, "per_cpu_s": do
 """
 
 _OLD_MC = """
-import json
+import json, time
 from pathlib import Path
 from relplan.ground import ground
 from relplan.lang.load import load_file
@@ -123,11 +124,13 @@ task = ground(load_file(Path({path!r})).domain)
 planner = MCPlanner(task, MCOptions(rollouts={n}), engine="numba")
 sim = make_simulator_for(task, "fast")
 run_episode(task, planner, 0, 999, simulator=sim, keep_records=False)  # compile
-done, seconds, e = 0, 0.0, 0
+done, seconds, e, c0 = 0, 0.0, 0, time.process_time()
 while done < {decisions}:
     res = run_episode(task, planner, 0, e, simulator=sim, keep_records=False)
     done, seconds, e = done + res.steps, seconds + res.seconds, e + 1
-print(json.dumps({{"ms_per_decision": 1000 * seconds / done, "decisions": done}}))
+cpu = time.process_time() - c0
+print(json.dumps({{"ms_per_decision": 1000 * seconds / done, "decisions": done,
+                  "cpu_ms_per_decision": 1000 * cpu / done}}))
 """
 
 
@@ -137,7 +140,7 @@ def old_checkout(ref: str, into: Path) -> Path | None:
     try:
         with tar.open("wb") as f:
             subprocess.run(
-                ["git", "-C", str(ROOT), "archive", ref, "relplan"], stdout=f, check=True
+                ["git", "-C", str(ROOT), "archive", ref, "relplan", "grammar"], stdout=f, check=True
             )
     except (OSError, subprocess.CalledProcessError):
         return None
@@ -149,9 +152,12 @@ def old_checkout(ref: str, into: Path) -> Path | None:
 def run_old(code: str, old: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(old)}
     env.pop("NUMBA_CACHE_DIR", None)
+    # run from the checkout: ``python -c`` puts the working directory first on the path
     out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", code], cwd=old, env=env, capture_output=True, text=True
     )
+    if out.returncode != 0:
+        raise RuntimeError(f"the previous kernel's run failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -161,13 +167,18 @@ def mc_ms(task, engine: str, n: int, decisions: int, parallel: bool | None = Non
         planner.rollouts.kernel.parallel = parallel
     sim = make_simulator_for(task, "fast")
     run_episode(task, planner, 0, 999, simulator=sim, keep_records=False)  # warm
-    done, seconds, e = 0, 0.0, 0
+    done, seconds, e, c0 = 0, 0.0, 0, time.process_time()
     while done < decisions:
         res = run_episode(task, planner, 0, e, simulator=sim, keep_records=False)
         done += res.steps
         seconds += res.seconds
         e += 1
-    return {"ms_per_decision": 1000 * seconds / done, "decisions": done}
+    cpu = time.process_time() - c0
+    return {
+        "ms_per_decision": 1000 * seconds / done,
+        "decisions": done,
+        "cpu_ms_per_decision": 1000 * cpu / done,  # whole episodes, every thread
+    }
 
 
 def simulate_command(cwd: Path, env: dict[str, str], episodes: int) -> dict[str, float]:
@@ -183,11 +194,13 @@ def simulate_command(cwd: Path, env: dict[str, str], episodes: int) -> dict[str,
         "--episodes",
         str(episodes),
     ]
-    t0 = time.perf_counter()
+    t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     total = int(out.stdout.strip().splitlines()[-1].rsplit(" ", 1)[-1])
-    return {"decisions": total, "wall_s": wall, "per_wall_s": total / wall}
+    return {"decisions": total, "wall_s": wall, "per_wall_s": total / wall, "cpu_s": cpu}
 
 
 def main() -> int:
@@ -257,9 +270,14 @@ def main() -> int:
             row["numpy loop"] = mc_ms(task, "fast", 100, max(20, decisions // 5))
             numpy_ms = row["numpy loop"]["ms_per_decision"]
             prev_ms = row.get("previous kernel", {}).get("ms_per_decision")
+            prev_cpu = row.get("previous kernel", {}).get("cpu_ms_per_decision")
             for label, r in row.items():
                 ms = r["ms_per_decision"]
                 extra = f"  prev/this {prev_ms / ms:5.1f}x" if prev_ms else ""
+                c = r["cpu_ms_per_decision"]
+                extra += f"  CPU {c:7.2f} ms"
+                if prev_cpu:
+                    extra += f" (prev/this {prev_cpu / c:4.1f}x)"
                 print(
                     f"  {name:22} {label:22} {ms:8.2f} ms  numpy/this {numpy_ms / ms:6.1f}x{extra}"
                 )
@@ -273,13 +291,13 @@ def main() -> int:
         runs = {"this checkout": sim_new}
         if old is not None:
             old_env = {**env, "PYTHONPATH": str(old)}
-            simulate_command(ROOT, old_env, 20000)
-            runs["previous (" + args.old_ref + ")"] = simulate_command(ROOT, old_env, 20000)
+            simulate_command(old, old_env, 20000)
+            runs["previous (" + args.old_ref + ")"] = simulate_command(old, old_env, 20000)
         for label, r in runs.items():
             ratio = r["per_wall_s"] / runs[next(reversed(runs))]["per_wall_s"]
             print(
                 f"  {label:22} {r['wall_s']:6.2f} s wall  {r['per_wall_s']:12,.0f} decisions/s"
-                f"  x previous {ratio:5.1f}"
+                f"  x previous {ratio:5.1f}  ({r['cpu_s']:.2f} s CPU)"
             )
         figures["simulate"] = runs
     ok = sim_new["per_wall_s"] >= TARGET_SIMULATE
