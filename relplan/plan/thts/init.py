@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
 from relplan.plan.thts.tree import add_chance_nodes
-from relplan.sim.kernel import njit
+from relplan.sim.kernel_pcg import njit
 
 INIT_NONE = 0
 INIT_HEURISTIC = 1

@@ -1,7 +1,7 @@
 """The THTS planner: the Python side of the compiled search (budget, tree reuse, Decision).
 
 The search itself runs in numba-compiled code (:mod:`.search`) on the kernel's tables of
-the task (:func:`relplan.sim.kernel.compile_task`). This class keeps the tree between
+the task (:func:`relplan.sim.kernel_pcg.compile_task`). This class keeps the tree between
 real steps, runs the budget (trials, or seconds in chunks of trials timed from here),
 calls a Python :class:`~relplan.plan.heuristic.Heuristic` once per wave when one is
 needed, and turns the root's statistics into a :class:`~relplan.plan.protocol.Decision`.
@@ -26,7 +26,7 @@ from relplan.plan.thts.tree import Tree, add_root, compact, find_reached, grow, 
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState, Simulator
 from relplan.sim.engine import FastEngine
-from relplan.sim.kernel import _MASK64, HAVE_NUMBA, RolloutKernel, _pcg_jumps
+from relplan.sim.kernel_pcg import _MASK64, HAVE_NUMBA, RolloutKernel, _pcg_jumps
 from relplan.sim.reference import ChainingError
 
 _RECENT_ROUNDS = 8

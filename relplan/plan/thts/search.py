@@ -32,7 +32,7 @@ from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
 from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
-from relplan.sim.kernel import njit
+from relplan.sim.kernel_pcg import njit
 
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from relplan.sim.kernel import _draw, njit
+from relplan.sim.kernel_pcg import _draw, njit
 
 MC = 0  # backup codes (see backup.py)
 MAXUCT = 1

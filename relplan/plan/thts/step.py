@@ -2,7 +2,7 @@
 
 The search keeps its states in node pools and simulates one state at a time. These
 functions run a decision on row ``b`` of a ``(rows, F)`` facts / timers pair with the
-kernel's own per-row functions (:func:`relplan.sim.kernel._apply_decision`, ``_wait``,
+kernel's own per-row functions (:func:`relplan.sim.kernel_pcg._apply_decision`, ``_wait``,
 ``_chain``, ``_cond``): the semantics are the engine's (docs/semantics.md), nothing here
 re-implements them. Draws come from the kernel's PCG64 stream (``pcg`` non-empty) or from
 ``rng``; the order is this module's own (one uniform for the decision's outcome, then the
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.sim.kernel import (
+from relplan.sim.kernel_pcg import (
     _apply_decision,
     _chain,
     _cond,

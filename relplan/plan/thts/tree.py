@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.step import RUNNING
-from relplan.sim.kernel import njit
+from relplan.sim.kernel_pcg import njit
 
 
 class Tree(NamedTuple):
