@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 from relplan.ground.signature import domain_signature
 from relplan.ground.task import (
+    DEFAULT_MAX_GROUNDINGS,
     WAIT_NAME,
     Conjunction,
     Effect,
@@ -34,8 +35,6 @@ from relplan.ground.task import (
 from relplan.lang import ast as A
 from relplan.lang.check import TypeTable, option_value
 from relplan.lang.diagnostics import Diagnostic, error
-
-DEFAULT_MAX_GROUNDINGS = 10**7
 
 # A fact key: (terminate?, predicate, args)
 Key = tuple[bool, str, tuple[str, ...]]

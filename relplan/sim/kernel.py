@@ -337,19 +337,34 @@ def kernel_for(engine: object, parallel: bool | None = None) -> RolloutKernel | 
     return None
 
 
-WARMUP_RULES = """
+# -- compiling ahead of use ------------------------------------------------------------------
+
+# A two-coin task that exercises every part of the kernel (decisions, WAIT, an activity with
+# two outcomes, chaining, goal, dead end, horizon): the kernel's machine code depends on the
+# argument types only, so compiling it on this task compiles it for every task.
+_WARMUP_RULES = """
 domain warmup
-types { item }
-objects { A, B : item }
-predicates { (ready item) (done item) }
-activities { (work item) }
-options { wait = on horizon = 6 }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule begin { I: item { (ready I) (work I)! (done I)! } { (work I)=1.0 } }
-Rule finish { I: item { (Terminate work I) } { (Terminate work I)! (work I)! (done I) }
-  { (Terminate work I)! (work I)! } p=[.5 .5] }
-start { (ready A) (ready B) }
-goal { (done A) (done B) }
+types { coin }
+objects { C1, C2 : coin }
+predicates { (heads coin) (lost coin) }
+activities { (flipping coin) }
+options { wait = on  discount = 0.9  horizon = 12 }
+rewards { goal = 10  step_cost = 1  time_cost = 0  dead_end = 10 }
+DecisionRule flip {
+  X: coin
+  { (flipping X)! (heads X)! }
+  { (flipping X)=1.0 }
+}
+Rule landed {
+  X: coin
+  { (Terminate flipping X) }
+  { (Terminate flipping X)! (flipping X)! (heads X) }
+  { (Terminate flipping X)! (flipping X)! (lost X) }
+  p=[.6 .4]
+}
+start { }
+goal { (heads C1) (heads C2) }
+deadend lost { X: coin { (lost X) } }
 """
 
 
@@ -362,7 +377,7 @@ def warmup() -> float:
     from relplan.ground import ground
     from relplan.lang.load import load_text
 
-    result = load_text(WARMUP_RULES, name="warmup.rules")
+    result = load_text(_WARMUP_RULES, name="<warmup>")
     assert result.domain is not None, [d.headline() for d in result.diagnostics]
     engine = FastEngine(ground(result.domain))
     keys = np.arange(1, 9, dtype=np.uint64)
