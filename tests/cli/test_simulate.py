@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from relplan.cli import app
@@ -48,10 +49,27 @@ def test_horizon_domain_ends_at_100_decisions() -> None:
 
 def test_seed_determinism_and_engines_agree() -> None:
     args = [str(DOMAINS / "toolbox.rules"), "--episodes", "25", "--seed", "9"]
-    fast = simulate(*args)
-    assert simulate(*args) == fast
-    assert simulate(*args, "--engine", "reference") == fast
-    assert simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "25", "--seed", "10") != fast
+    auto = simulate(*args)
+    assert simulate(*args) == auto
+    for engine in ("numba", "fast", "reference"):  # the compiled one, numpy, the oracle
+        assert simulate(*args, "--engine", engine) == auto, engine
+    # an episode is the same in any batch: the first 7 of 25 are the 7 of a run of 7
+    seven = simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "7", "--seed", "9")
+    assert seven["episodes"] == auto["episodes"][:7]
+    assert simulate(str(DOMAINS / "toolbox.rules"), "--episodes", "25", "--seed", "10") != auto
+
+
+def test_engine_numba_without_numba_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    from relplan.cli import simulate as command
+
+    monkeypatch.setattr(command, "HAVE_NUMBA", False)
+    args = ["simulate", str(DOMAINS / "toolbox.rules"), "--engine", "numba"]
+    result = CliRunner().invoke(app, args, catch_exceptions=False)
+    assert result.exit_code == 1
+    assert result.stderr.splitlines() == [
+        "error: --engine numba needs the numba package",
+        "    hint: pip install numba, or use --engine fast (the same episodes, slower)",
+    ]
 
 
 def test_text_output_and_trace() -> None:
@@ -80,7 +98,7 @@ def test_trace_in_json_lists_changed_facts() -> None:
 
 
 def test_chaining_loop_is_a_diagnostic_naming_the_rules() -> None:
-    for engine in ("fast", "reference"):
+    for engine in ("numba", "fast", "reference"):
         result = runner.invoke(app, ["simulate", str(LOOPING), "--engine", engine])
         assert result.exit_code == 1
         assert "RP302" in result.stderr and "turn_off" in result.stderr
