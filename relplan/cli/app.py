@@ -19,7 +19,7 @@ from typer.core import TyperCommand, TyperGroup
 # command name -> (module in relplan.cli, the one line `relplan --help` lists it with).
 # A new command: a module that registers it with @app.command, and a line here.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "validate": ("validate", "Parse and check rules files; exit 1 if any has an error."),
+    "validate": ("validate", "Parse, check and lint rules files; exit 1 if any has an error."),
     "ground": ("ground", "Ground a task and print its fact and rule-instance counts."),
     "simulate": ("simulate", "Run random-policy episodes in the fast engine and summarise them."),
     "fmt": ("fmt", "Rewrite rules files in the canonical style, keeping their comments."),
@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export-pddl": ("export_pddl", "Export a domain as PDDL."),
     "info": ("info", "Print the version, the rollout engine, BLAS and the cache directories."),
     "warmup": ("warmup", "Compile the rollout kernel into numba's cache, once per install."),
+    "lsp": ("lsp", "Run the language server for .rules files over stdio (extra lsp)."),
 }
 
 

@@ -6,14 +6,14 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import StrictRunner
 
 from relplan.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
 DOMAINS = ROOT / "domains"
 LOOPING = ROOT / "tests" / "sim" / "fixtures" / "looping.rules"
-runner = CliRunner()
+runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def simulate(*args: str) -> dict:
@@ -64,7 +64,7 @@ def test_engine_numba_without_numba_is_a_clear_error(monkeypatch: pytest.MonkeyP
 
     monkeypatch.setattr(command, "HAVE_NUMBA", False)
     args = ["simulate", str(DOMAINS / "toolbox.rules"), "--engine", "numba"]
-    result = CliRunner().invoke(app, args, catch_exceptions=False)
+    result = runner.invoke(app, args)
     assert result.exit_code == 1
     assert result.stderr.splitlines() == [
         "error: --engine numba needs the numba package",
