@@ -29,6 +29,7 @@ nav:
   - Heuristics: heuristics.md
   - Interop: interop.md
   - Results: results.md
+  - Testing: testing.md
   - API: api.md
 
 markdown_extensions:
