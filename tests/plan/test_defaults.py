@@ -32,13 +32,6 @@ def _task(text: str, name: str):
     return ground(domain)
 
 
-@pytest.mark.xfail(
-    reason="thts bug exposed by the counter-stream world draws: on random task 101 (episode "
-    "8) and 102 (episode 0), seed 0, ThtsPlanner.plan raises 'the state has no applicable "
-    "decision' in states where WAIT is applicable (its tree root has no children)",
-    raises=ValueError,
-    strict=False,
-)
 def test_default_planner_against_the_optimum_on_random_tasks() -> None:
     ratios, tolerances = [], []
     for st in TASKS:
