@@ -287,3 +287,26 @@ def test_kernel_rejects_bad_first_decisions_and_keys() -> None:
 
 def test_warmup_compiles_everything() -> None:
     assert warmup() > 0.0
+
+
+def test_a_missing_cache_gives_one_compile_notice(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from relplan.sim import kernel as K
+
+    engine = FastEngine(load_task(DOMAINS / "toolbox.rules"))
+    random_episodes(engine, stream_keys(1, 4))  # compiled and cached by now
+    monkeypatch.setattr(K, "_NOTICED", False)
+    with caplog.at_level("WARNING", logger="relplan"):
+        random_episodes(engine, stream_keys(2, 4))
+    assert not [r for r in caplog.records if r.name == "relplan"]  # cached: no notice
+    monkeypatch.setattr(K, "_NOTICED", False)
+    monkeypatch.setattr(K.os.path, "exists", lambda path: False)  # as if nothing were cached
+    with caplog.at_level("WARNING", logger="relplan"):
+        random_episodes(engine, stream_keys(3, 4))
+        random_episodes(engine, stream_keys(4, 4))
+    notices = [r.getMessage() for r in caplog.records if r.name == "relplan"]
+    assert notices == [
+        "compiling the rollout kernel, once per installation, ~40 s "
+        "(run `relplan warmup` to do it ahead)"
+    ]
