@@ -270,7 +270,8 @@ def _describe_token(tok: Token | None) -> str:
     return f"`{text}`"
 
 
-_ITEM_KEYWORDS = (
+# The words that start a top-level item (the language server completes them too).
+ITEM_KEYWORDS = (
     "domain",
     "problem",
     "include",
@@ -290,7 +291,7 @@ _ITEM_KEYWORDS = (
 
 def _expected_words(expected: set[str] | frozenset[str]) -> str:
     p = parser()
-    item_terminals = {t.name for t in p.terminals if t.pattern.value in _ITEM_KEYWORDS}
+    item_terminals = {t.name for t in p.terminals if t.pattern.value in ITEM_KEYWORDS}
     if len(item_terminals & set(expected)) >= 5:
         # Between items: listing fourteen keywords helps nobody.
         rest = set(expected) - item_terminals

@@ -16,28 +16,13 @@ from pathlib import Path
 
 from relplan.lang import ast as A
 from relplan.lang.diagnostics import RulesError
-from relplan.lang.parse import parse_rules_file
+from relplan.lang.parse import ITEM_KEYWORDS, parse_rules_file
 
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]*")
 MAX_INCLUDED_FILES = 64
 
-KEYWORDS = (
-    "domain",
-    "problem",
-    "include",
-    "types",
-    "objects",
-    "predicates",
-    "activities",
-    "options",
-    "rewards",
-    "DecisionRule",
-    "Rule",
-    "start",
-    "goal",
-    "deadend",
-    "reward",
-)
+# Section keywords, and `reward` (a term inside `rewards`).
+KEYWORDS = (*ITEM_KEYWORDS, "reward")
 LITERAL_WORDS = (A.TERMINATE, A.WILDCARD)
 
 
