@@ -11,6 +11,19 @@
   which the engine does not give for chained world rules (one resulting state can come
   from several draws), so the sampled frequencies stand in for them.
 
+**Self-loops** (``loop`` on, both backups): an outcome that leaves the state as it was
+(an idle WAIT, a try that failed and changed nothing) reaches the same state one
+decision later. Its child is not searched as a separate, fresh subtree: that subtree
+would start from the heuristic's optimistic values again, so the longer a decision
+keeps the planner where it is, the better it would look (WAIT would beat acting, whose
+risks the trials have uncovered). Instead the child is valued by its parent's current
+estimate, ``V(s)`` (in the sense of a stationary value, ignoring that one decision fewer
+is left before the horizon), a trial that reaches it stops there, and the expectation
+of the decision is a Bellman backup through the parent itself. A decision whose only
+outcome is a self-loop (a deterministic no-op) is left out of the ``V(s)`` its
+self-loops take, so that it cannot sustain its own initial value when decisions cost
+nothing (with a step cost or a discount it is the same fixed point).
+
 **Solved labels** (both backups): a terminal state (goal, dead end, horizon, nothing
 applicable) is solved with value 0; a chance node is solved when its decision is
 deterministic from its state (no random choice decided the outcome) and its only child is
@@ -28,13 +41,37 @@ from relplan.sim.kernel_pcg import njit
 
 
 @njit(cache=True, nogil=True, inline="always")
-def chance_value(tree, j, gamma):  # pragma: no cover - compiled
-    """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children."""
+def is_noop(tree, j):  # pragma: no cover - compiled
+    """Chance node ``j`` is a deterministic decision whose one outcome is a self-loop."""
+    ch = tree.c_child[j]
+    return tree.c_det[j] == 1 and ch >= 0 and tree.loop[ch]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def loop_value(tree, node, backup):  # pragma: no cover - compiled
+    """The value a self-loop child of ``node`` takes: ``node``'s best decision with an
+    estimate, no-op decisions left out (``v[node]`` if no other decision has one)."""
+    best = -np.inf
+    for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
+        if is_noop(tree, j):
+            continue
+        if tree.c_solved[j] or tree.c_n[j] > 0 or tree.c_init_n[j] > 0:
+            q = q_estimate(tree, j, backup, 0.0)
+            if q > best:
+                best = q
+    return best if best > -np.inf else tree.v[node]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
+    """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children
+    (``node``'s decision; a self-loop child is worth :func:`loop_value`)."""
     s = 0.0
     n = 0
     ch = tree.c_child[j]
     while ch >= 0:
-        s += tree.count[ch] * (tree.reward[ch] + gamma * tree.v[ch])
+        v = loop_value(tree, node, backup) if tree.loop[ch] else tree.v[ch]
+        s += tree.count[ch] * (tree.reward[ch] + gamma * v)
         n += tree.count[ch]
         ch = tree.sibling[ch]
     return s / n if n > 0 else 0.0
@@ -85,7 +122,7 @@ def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):
             tree.c_best[j] = g
         tree.n[node] += 1
         if backup == MAXUCT and not tree.c_solved[j]:
-            tree.c_q[j] = chance_value(tree, j, gamma)
+            tree.c_q[j] = chance_value(tree, node, j, gamma, backup)
         if solve:
             label_solved(tree, node, j, child, gamma)
         if backup == MAXUCT and not tree.solved[node]:

@@ -23,6 +23,7 @@ class THTSOptions:
     wave: int | None = None  # trials per batch (None: 1, or round(sqrt(N)) with a heuristic)
     reuse: bool = True  # keep the subtree of the state reached between real steps
     solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)
+    loops: bool = True  # a self-loop outcome is valued by its parent, not searched anew
     rollout_dead_ends: bool = True  # False: search the task without its dead-end conditions
 
     def __post_init__(self) -> None:

@@ -70,7 +70,7 @@ class THTSPlanner:
         wanted = opts.depth is not None or opts.init == "heuristic"
         self.heuristic = heuristic if (rx is None and wanted) else None
         self.gamma = float(task.options.discount)
-        self.par = np.zeros(7)
+        self.par = np.zeros(S.N_PAR)
         self.par[S.P_BACKUP] = MAXUCT if opts.backup == "maxuct" else MC
         self.par[S.P_EXPLORATION] = opts.exploration
         self.par[S.P_DEPTH] = -1 if opts.depth is None else opts.depth
@@ -78,6 +78,7 @@ class THTSPlanner:
         self.par[S.P_INIT_VISITS] = opts.init_visits
         self.par[S.P_HAS_H] = 1.0 if self.heuristic is not None else 0.0
         self.par[S.P_SOLVE] = 1.0 if opts.solve else 0.0
+        self.par[S.P_LOOPS] = 1.0 if opts.loops else 0.0
         if opts.wave is not None:
             self.wave = opts.wave
         elif self.heuristic is not None:

@@ -27,18 +27,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.thts.backup import backup_trial
+from relplan.plan.thts.backup import backup_trial, loop_value
 from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
-from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
+from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, same_state, state_hash
 from relplan.sim.kernel_pcg import njit
 
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
 
 # indices into the float parameter vector ``par``
-P_BACKUP, P_EXPLORATION, P_DEPTH, P_INIT, P_INIT_VISITS, P_HAS_H, P_SOLVE = range(7)
+P_BACKUP, P_EXPLORATION, P_DEPTH, P_INIT, P_INIT_VISITS, P_HAS_H, P_SOLVE, P_LOOPS = range(8)
+N_PAR = 8
 
 
 class Wave(NamedTuple):
@@ -105,6 +106,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         return FULL
     backup = int(par[P_BACKUP])
     iv = int(par[P_INIT_VISITS])
+    loops = par[P_LOOPS] > 0
     rf, rt = wv.row_f, wv.row_t
     node = root
     length = 0
@@ -142,6 +144,11 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         length += 1
         if child >= 0:
             tree.count[child] += 1
+            if tree.loop[child]:  # back where it was: valued by the parent, not searched
+                wv.use_node[i] = False
+                wv.val[i] = loop_value(tree, node, backup)
+                node = child
+                break
             node = child
             continue
         steps = tree.steps[node] + 1
@@ -150,8 +157,14 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         tree.count[child] = 1
         tree.sibling[child] = tree.c_child[j]
         tree.c_child[j] = child
+        parent = node
         node = child
         if flag != RUNNING:
+            break
+        if loops and h == tree.hash[parent] and same_state(tree, parent, rf, rt, 0):
+            tree.loop[node] = True
+            wv.use_node[i] = False
+            wv.val[i] = loop_value(tree, parent, backup)
             break
         depth = int(par[P_DEPTH])
         hv = 0.0

@@ -12,6 +12,9 @@ not yet known, 0 stochastic, 1 deterministic) and its solved label. Its children
 decision nodes of the **resulting states** seen so far, a linked list through
 ``sibling``, keyed by a hash of facts and timers (compared in full on a hash match);
 each child records the transition's reward and how often it was sampled (``count``).
+A child whose state is its parent's own (an idle WAIT, an outcome that changes nothing)
+is a **self-loop** (``loop``): with self-loops on, the search never expands it and values
+it by its parent (see :mod:`.backup`).
 
 Pools grow by doubling (:func:`grow`); between real steps the subtree that is kept is
 copied to the front of the pools (:func:`compact`).
@@ -45,6 +48,7 @@ class Tree(NamedTuple):
     reward: np.ndarray  # (C,) float64 reward of the transition into the node
     count: np.ndarray  # (C,) int64 times its parent chance node sampled it
     sibling: np.ndarray  # (C,) int64 next child of the same chance node, -1 at the end
+    loop: np.ndarray  # (C,) bool: a self-loop, the state of the node it was reached from
     # chance nodes
     c_action: np.ndarray  # (K,) int64
     c_n: np.ndarray  # (K,) int64 completed trials
@@ -64,7 +68,10 @@ class Tree(NamedTuple):
 
 
 _DN = (
-    "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling".split()
+    (
+        "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling "
+        "loop"
+    ).split()
 )
 _CN = "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved".split()
 _FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1}
@@ -80,6 +87,7 @@ def make_tree(n_facts: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
         "v": np.float64,
         "solved": np.bool_,
         "pending": np.bool_,
+        "loop": np.bool_,
         "reward": np.float64,
         "c_w": np.float64,
         "c_best": np.float64,
@@ -140,6 +148,7 @@ def compact(tree: Tree, root: int) -> tuple[Tree, int]:
     has_sib = new.sibling[:d] >= 0
     new.sibling[:d][has_sib] = dn_map[new.sibling[:d][has_sib]]
     new.sibling[0] = -1  # the new root's siblings stay behind
+    new.loop[0] = False  # the root has no parent to stand for it
     has_child = new.c_child[:c] >= 0
     new.c_child[:c][has_child] = dn_map[new.c_child[:c][has_child]]
     new.size[:] = (d, c)
@@ -227,6 +236,7 @@ def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no 
     tree.reward[i] = 0.0
     tree.count[i] = 0
     tree.sibling[i] = -1
+    tree.loop[i] = False
     return i
 
 
