@@ -3,6 +3,8 @@ heuristic leaves and initialisation, tree reuse, budgets, determinism)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -318,3 +320,97 @@ def test_a_reached_state_labelled_dead_still_gets_a_decision(toolbox):
     bs.last[0], bs.time[0] = tree.last[i], tree.time[i]
     d = planner.plan(bs, np.random.default_rng(1))  # was: "no applicable decision"
     assert d.applicable.any() and d.rollouts == 5
+
+
+# one item, one try that succeeds, changes nothing or breaks it; WAIT changes nothing
+RETRY = """
+domain retry
+types { item }
+objects { A : item }
+predicates { (done item) (broken item) }
+options { wait = on horizon = 30 }
+rewards { goal = 100 step_cost = 1 dead_end = 50 }
+DecisionRule try { X: item { (done X)! (broken X)! } { (done X) } { } { (broken X) } p=[.5 .3 .2] }
+start { }
+goal { (done A) }
+deadend { X: item { (broken X) } }
+"""
+
+
+def test_self_loops_are_valued_by_their_parent():
+    # The optimist values every live state at 100. Searched as a fresh subtree, WAIT's
+    # child (the same state) keeps that value while the trials through `try` find its
+    # risk, and WAIT wins; valued by its parent, WAIT is worth a step less than trying.
+    task = ground(load_text(RETRY, "retry.rules").domain)
+    try_ = task.decision_index("try A")
+    opts = THTSOptions(rollouts=60, init="heuristic", backup="maxuct", depth=0)
+    planner = THTSPlanner(task, opts, Optimist())
+    d = planner.plan(_start(task), np.random.default_rng(0))
+    tree, root = planner.tree, planner.root
+    cn = {int(tree.c_action[j]): j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])}
+    wait_child = int(tree.c_child[cn[0]])
+    assert tree.loop[wait_child] and tree.cn0[wait_child] < 0  # never expanded
+    loops = [int(c) for c in _children(tree, cn[try_]) if tree.loop[c]]
+    assert len(loops) == 1  # try's "nothing happened" outcome is one too
+    assert d.action == try_ and d.q[0] < d.q[try_]
+    # ~ 0.5 * 99 + 0.3 * (Q - 1) + 0.2 * (-51): Q(try) = 55.3, far below the optimist's 99
+    assert 40.0 < d.q[try_] < 70.0
+    # and over whole episodes: trying at once is optimal
+    summary = run_episodes(task, planner, 20, seed=0)
+    assert summary.mean_steps is not None and summary.mean_steps < 2.5
+
+
+def _children(tree, j):
+    ch = tree.c_child[j]
+    while ch >= 0:
+        yield ch
+        ch = tree.sibling[ch]
+
+
+# two items; for each a safe activity in two stages, or a one-stage shortcut that breaks
+# the item (a dead end) with probability 0.4 when it ends
+SHORTCUT = """
+domain shortcut
+types { agent, item }
+objects { R1, R2 : agent  A, B : item }
+predicates { (half item) (done item) (broken item) (busy thing) }
+activities { (safe agent item) (risky agent item) }
+options { wait = on horizon = 30 }
+rewards { goal = 100 step_cost = 1 dead_end = 100 }
+DecisionRule start_safe { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (broken X)! } { (safe G X)=1.0 (busy G) (busy X) } }
+Rule end_safe { G: agent, X: item { (Terminate safe G X) (half X)! }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X) } }
+Rule end_safe_again { G: agent, X: item { (Terminate safe G X) (half X) }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X)! (done X) } }
+DecisionRule start_risky { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (risky G X)=1.0 (busy G) (busy X) } }
+Rule end_risky { G: agent, X: item { (Terminate risky G X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (done X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (broken X) }
+  p=[.6 .4] }
+start { }
+goal { (done A) (done B) }
+deadend { X: item { (broken X) } }
+"""
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_initialisation_samples_the_end_of_a_started_activity(compiled):
+    # r + γ V̂(s') right after the start rates the shortcut above the safe way (the
+    # relaxation takes its good outcome for granted); sampled on to the activity's end,
+    # its risk shows: 0.6 * (good) + 0.4 * (dead end, -100)
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    task = ground(load_text(SHORTCUT, "shortcut.rules").domain)
+    h = make_heuristic("hadd", HeuristicRequest(task=task))
+    hh = h if compiled else _Delegate(h)
+    safe, risky = task.decision_index("start_safe R1 A"), task.decision_index("start_risky R1 A")
+    opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct", init_samples=64)
+    planner = THTSPlanner(task, opts, hh)
+    planner.plan(_start(task), np.random.default_rng(0))
+    init = _root_init(planner)
+    assert init[risky] < init[safe] - 20.0
+    blind = THTSPlanner(task, dataclasses.replace(opts, init_ends=False), hh)
+    blind.plan(_start(task), np.random.default_rng(0))
+    assert _root_init(blind)[risky] > _root_init(blind)[safe]

@@ -9,6 +9,25 @@ planner's heuristic in one batched call per wave, so the successor states are qu
 (:class:`~relplan.plan.thts.search.Wave` entries) and the values filled in before the
 wave's backups. With ``init="none"`` decisions start untried (uniform initialisation:
 every decision is tried once before UCB1 compares them, as in ``uct``).
+
+**Activities' ends** (``init_ends``, on by default): a decision that starts an activity
+decides nothing yet, its outcome is drawn when the activity ends, by the world rules a
+later WAIT fires; the relaxation behind ``V̂`` (the all-outcomes determinisation) takes
+the best outcome for granted, so ``r + γ V̂(s')`` rates a start whose activity may break
+something for good as high as a safe one, and the trials seldom get to the WAIT that
+would tell (other decisions can always come first). The same holds for
+every state with an activity running, whatever decision is valued there: ``V̂`` is as
+blind to the risk of an activity started earlier. So the sample goes on with WAITs until
+no activity runs (at most one WAIT per activity slot), and ``Q₀`` is the return of the
+whole sample plus ``V̂`` of where it ended: the first step of a durative decision is its
+start *and* its end, as the first step of an instant one is its outcome.
+
+**Samples** (``init_samples`` K): a decision whose sample drew a random choice (its own
+outcome, or a world rule's while its activities ended) is sampled K times and ``Q₀`` is
+the mean; a deterministic one once. One sample sees a risk of 0.2 once in five; K = 8
+miss it one time in six. Samples that end in the same state (by its hash) share one
+evaluation of the compiled heuristic, so K costs simulated steps, not heuristic calls,
+where a decision has few outcomes.
 """
 
 from __future__ import annotations
@@ -17,7 +36,7 @@ import numpy as np
 
 from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
-from relplan.plan.thts.tree import add_chance_nodes
+from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.kernel_pcg import njit
 
 INIT_NONE = 0
@@ -44,9 +63,21 @@ def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult): 
     wv.e_mult[e] = mult
 
 
+@njit(cache=True, nogil=True, inline="always")
+def any_running(timers, b):  # pragma: no cover - compiled
+    """An activity runs in row ``b``."""
+    for f in range(timers.shape[1]):
+        if timers[b, f] > 0.0:
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True)
-def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch, rx):  # pragma: no cover
-    """Expand ``node`` and value one sampled successor per decision: with the compiled
+def init_node(
+    tree, kt, node, wv, init_visits, samples, ends, rng, pcg, jumps, scratch, rx
+):  # pragma: no cover - compiled
+    """Expand ``node`` and value sampled successors of each decision (``samples`` of a
+    random one; with ``ends`` each runs on until no activity runs): with the compiled
     relaxation heuristic ``rx`` at once, else queued for the Python heuristic."""
     c = applicable_row(kt, tree.facts, node, wv.app)
     if c == 0:
@@ -56,33 +87,65 @@ def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch, rx):  #
         return OK
     add_chance_nodes(tree, node, wv.app)
     rf, rt = wv.row_f, wv.row_t
+    gamma = kt.gamma
+    cap = kt.timer_cols.size + 1  # WAITs of one sample: every activity slot can end once
+    seen_h = np.zeros(samples, dtype=np.uint64)
+    seen_v = np.zeros(samples)
+    seen_steps = np.full(samples, -1, dtype=np.int64)
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
-        rf[1, :] = tree.facts[node, :]
-        rt[1, :] = tree.timers[node, :]
         a = tree.c_action[j]
-        r, flag, dur, rnd = step_row(kt, rf, rt, 1, tree.steps[node], a, rng, pcg, jumps, scratch)
-        if flag < 0:
-            return CHAINING
-        tree.c_det[j] = 0 if rnd else 1
+        e0 = wv.n_e[0]
+        total = 0.0
+        k = 0
+        seen_steps[:] = -1
+        while k < samples:
+            rf[1, :] = tree.facts[node, :]
+            rt[1, :] = tree.timers[node, :]
+            steps = tree.steps[node]
+            r, flag, dur, rnd = step_row(kt, rf, rt, 1, steps, a, rng, pcg, jumps, scratch)
+            if flag < 0:
+                return CHAINING
+            if k == 0:
+                tree.c_det[j] = 0 if rnd else 1
+            g, disc, elapsed, last, drawn = r, gamma, dur, a, rnd
+            steps += 1
+            if ends and kt.has_wait:
+                waits = 0
+                while flag == RUNNING and waits < cap and any_running(rt, 1):
+                    waits += 1
+                    r, flag, dur, rnd = step_row(kt, rf, rt, 1, steps, 0, rng, pcg, jumps, scratch)
+                    if flag < 0:
+                        return CHAINING
+                    g += disc * r
+                    disc *= gamma
+                    elapsed += dur
+                    last = 0
+                    drawn = drawn or rnd
+                    steps += 1
+            if flag == RUNNING and rx.code[0] >= 0:
+                h = state_hash(rf, rt, 1)
+                hv = np.nan
+                for m in range(k):  # samples that ended in the same state share V̂
+                    if seen_h[m] == h and seen_steps[m] == steps:
+                        hv = seen_v[m]
+                        break
+                if np.isnan(hv):
+                    hv, _ = relaxed_value(rx, rf, rt, 1, steps)
+                seen_h[k], seen_v[k], seen_steps[k] = h, hv, steps
+                total += g + disc * hv
+            elif flag == RUNNING:
+                t = tree.time[node] + elapsed
+                push_entry(wv, rf, rt, 1, t, steps, last, KIND_INIT, j, g, disc)
+            else:
+                total += g
+            k += 1
+            if not drawn:
+                break
         tree.c_init_n[j] = init_visits
-        tree.c_init[j] = r
-        if flag == RUNNING and rx.code[0] >= 0:
-            hv, _ = relaxed_value(rx, rf, rt, 1, tree.steps[node] + 1)
-            tree.c_init[j] = r + kt.gamma * hv
-        elif flag == RUNNING:
-            push_entry(
-                wv,
-                rf,
-                rt,
-                1,
-                tree.time[node] + dur,
-                tree.steps[node] + 1,
-                a,
-                KIND_INIT,
-                j,
-                r,
-                kt.gamma,
-            )
+        tree.c_init[j] = total / k  # the queued samples add their share in finish_wave
+        for e in range(e0, wv.n_e[0]):
+            wv.e_base[e] /= k
+            wv.e_mult[e] /= k
     if rx.code[0] >= 0:  # valued already: the node's value is its best decision's
         best = -np.inf
         for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):

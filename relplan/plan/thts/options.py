@@ -20,6 +20,8 @@ class THTSOptions:
     depth: int | None = None
     init: Literal["none", "heuristic"] = "none"  # new decision nodes' decisions from V̂
     init_visits: int = 1  # the initial value's weight, in virtual visits
+    init_samples: int = 8  # samples of a random decision's initial value (their mean)
+    init_ends: bool = True  # a started activity's sample runs on (WAITs) until it ends
     wave: int | None = None  # trials per batch (None: 1, or round(sqrt(N)) with a heuristic)
     reuse: bool = True  # keep the subtree of the state reached between real steps
     solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)
@@ -41,6 +43,8 @@ class THTSOptions:
             raise ValueError(f"exploration must not be negative (got {self.exploration})")
         if self.depth is not None and self.depth < 0:
             raise ValueError(f"depth must not be negative (got {self.depth})")
+        if self.init_samples < 1:
+            raise ValueError(f"init_samples must be at least 1 (got {self.init_samples})")
         if self.init_visits < 1:
             raise ValueError(f"init_visits must be at least 1 (got {self.init_visits})")
         if self.wave is not None and self.wave < 1:

@@ -79,6 +79,8 @@ class THTSPlanner:
         self.par[S.P_HAS_H] = 1.0 if self.heuristic is not None else 0.0
         self.par[S.P_SOLVE] = 1.0 if opts.solve else 0.0
         self.par[S.P_LOOPS] = 1.0 if opts.loops else 0.0
+        self.par[S.P_INIT_SAMPLES] = opts.init_samples
+        self.par[S.P_INIT_ENDS] = 1.0 if opts.init_ends else 0.0
         if opts.wave is not None:
             self.wave = opts.wave
         elif self.heuristic is not None:
@@ -86,8 +88,10 @@ class THTSPlanner:
         else:
             self.wave = 1
         d = self.kt.n_decisions
-        entries = self.wave * (d if opts.init == "heuristic" else 1)
-        self.wv = S.make_wave(self.kt.n_facts, d, self.wave, self.kt.horizon, max(entries, d))
+        entries = self.wave * (d * opts.init_samples if opts.init == "heuristic" else 1)
+        self.wv = S.make_wave(
+            self.kt.n_facts, d, self.wave, self.kt.horizon, max(entries, d * opts.init_samples)
+        )
         self.scratch = make_scratch(self.kt)
         self.tree: Tree = make_tree(self.kt.n_facts)
         self.root = -1

@@ -38,8 +38,19 @@ from relplan.sim.kernel_pcg import njit
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
 
 # indices into the float parameter vector ``par``
-P_BACKUP, P_EXPLORATION, P_DEPTH, P_INIT, P_INIT_VISITS, P_HAS_H, P_SOLVE, P_LOOPS = range(8)
-N_PAR = 8
+(
+    P_BACKUP,
+    P_EXPLORATION,
+    P_DEPTH,
+    P_INIT,
+    P_INIT_VISITS,
+    P_HAS_H,
+    P_SOLVE,
+    P_LOOPS,
+    P_INIT_SAMPLES,
+    P_INIT_ENDS,
+) = range(10)
+N_PAR = 10
 
 
 class Wave(NamedTuple):
@@ -102,7 +113,9 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
     init = int(par[P_INIT]) == INIT_HEURISTIC
     if tree.size[0] + 1 > tree.n.size or tree.size[1] + 2 * D > tree.c_n.size:
         return FULL
-    if wv.n_e[0] + D > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
+    ks = int(par[P_INIT_SAMPLES])
+    ends = par[P_INIT_ENDS] > 0
+    if wv.n_e[0] + D * ks > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
         return FULL
     backup = int(par[P_BACKUP])
     iv = int(par[P_INIT_VISITS])
@@ -117,7 +130,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
             break
         if tree.cn0[node] < 0:
             if init:
-                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+                status = init_node(tree, kt, node, wv, iv, ks, ends, rng, pcg, jumps, scratch, rx)
                 if status != OK:
                     return status
                 break
@@ -179,7 +192,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
                 wv.val[i] = hv
                 break
         if init:
-            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+            status = init_node(tree, kt, node, wv, iv, ks, ends, rng, pcg, jumps, scratch, rx)
             if status != OK:
                 return status
             break
@@ -237,8 +250,8 @@ def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
         v = wv.e_base[e] + wv.e_mult[e] * values[e]
         if wv.e_kind[e] == KIND_LEAF:
             wv.val[wv.e_ref[e]] = v
-        else:
-            tree.c_init[wv.e_ref[e]] = v
+        else:  # one of the decision's samples, weighted by 1 / samples (init_node)
+            tree.c_init[wv.e_ref[e]] += v
     for p in range(wv.n_pend[0]):
         node = wv.pend[p]
         best = -np.inf

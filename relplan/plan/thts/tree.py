@@ -68,11 +68,8 @@ class Tree(NamedTuple):
 
 
 _DN = (
-    (
-        "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling "
-        "loop"
-    ).split()
-)
+    "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling loop"
+).split()
 _CN = "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved".split()
 _FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1}
 
