@@ -4,9 +4,10 @@ A :class:`LiftedRidgeHeuristic` binds a lifted model (``relplan fit --features W
 instance of the model's domain: it builds the task's graph tables once
 (:class:`~relplan.learn.state_graph.TaskGraphs`) and then, per batch, the state graphs of
 the rows that are not done, their colours and ``V̂(s) = b + counts(s)·w`` (a colour the
-model never saw has weight 0), clipped to what the task can still pay
-(:func:`value_ceiling`). Done rows are worth 0. Nothing in the model names an
-object, so one fitted on three-arm toolboxes evaluates six-arm ones.
+model never saw has weight 0), clipped to what the state can still pay
+(:class:`ValueCeiling`: the value of h_max's admissible distance, so a state the
+relaxation proves dead is worth a dead end's return). Done rows are worth 0. Nothing in
+the model names an object, so one fitted on three-arm toolboxes evaluates six-arm ones.
 
 The model must come from the same domain: its signature hash (types, predicates,
 activities, rules, rewards) must be the task's; otherwise the factory refuses it and says
@@ -51,34 +52,54 @@ class LiftedRidgeHeuristic:
         self.graphs = TaskGraphs(task)
         self.coef = model.coef
         self.b = float(model.intercept)
-        self.ceiling = value_ceiling(task)
+        self.ceiling = ValueCeiling(task)
 
     def state_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
         out = np.zeros(len(bs), dtype=np.float64)
         rows = np.flatnonzero(~bs.done)
         if len(rows):
             g = self.graphs.batch(bs, rows)
-            out[rows] = np.minimum(self.space.predict(g, self.coef, self.b), self.ceiling)
+            v = self.space.predict(g, self.coef, self.b)
+            out[rows] = np.minimum(v, self.ceiling.values(bs, rows))
         return out
 
     def action_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
         raise NotImplementedError(f"{self.name} estimates state values only (V̂, not Q̂)")
 
 
-def value_ceiling(task: GroundTask) -> float:
-    """The most a state that is not done can still earn: the goal reward less one step's
-    cost (at least one more decision is needed), when no reward term pays anything;
-    otherwise no bound (``inf``).
+class ValueCeiling:
+    """The most each state that is not done can still earn, when no reward term pays
+    anything: :func:`~relplan.plan.relaxed_heuristic.value_of` of h_max's distance
+    (negative preconditions compiled), which never exceeds the number of decisions any
+    sequence of outcomes needs, so the value is an upper bound of every return from the
+    state; a state h_max proves dead is worth a dead end's return. With a rewarding term
+    there is no bound (``inf``).
 
-    A linear model over counts extrapolates on instances bigger than its training ones
-    (more arms, more parts fixed: on 5x5 toolboxes it valued states one fixing short of
-    the goal at 126 when the goal pays 100), and a planner then prefers such a state to
-    reaching the goal. Clipped, reaching the goal inside a rollout is worth at least as
-    much as any leaf."""
-    o = task.options
-    if any(t.value > 0 for t in task.reward_terms):
-        return float("inf")
-    return float(o.goal_reward - o.step_cost)
+    A linear model over counts extrapolates on instances bigger than its training ones:
+    on 5x5 toolboxes it valued the state where every arm holds a screw (no arm left to
+    hold a part: a dead end the task does not declare) at 123 when the goal pays 100,
+    because a screw in hand is progress on the small instances; truncated rollouts then
+    walked into it and waited there to the horizon (every failed episode of 20 ended so).
+    A global clip (goal less one step) left all such leaves at the same 99 and the planner
+    without a gradient; h_max proves that state dead, and bounds the others by their
+    distance, so reaching the goal inside a rollout is worth at least as much as any leaf.
+    """
+
+    def __init__(self, task: GroundTask):
+        from relplan.plan.relaxed_heuristic import RelaxedHeuristic
+
+        self.unbounded = any(t.value > 0 for t in task.reward_terms)
+        self.hmax = None if self.unbounded else RelaxedHeuristic(task, "hmax")
+
+    def values(self, bs: BatchState, rows: np.ndarray) -> np.ndarray:
+        """(len(rows),) the ceiling of ``bs``'s rows ``rows`` (which are not done)."""
+        if self.hmax is None:
+            return np.full(len(rows), np.inf)
+        from relplan.plan.relaxed_heuristic import values_of
+
+        sub = bs.take(rows)
+        h = self.hmax.costs(sub)
+        return values_of(self.hmax.params, h, np.zeros(len(rows)), sub.steps)
 
 
 def check_signature(

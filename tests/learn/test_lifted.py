@@ -245,7 +245,7 @@ def test_ridge_model_of_facts_is_unchanged_by_lifted_fields(tmp_path: Path) -> N
     assert isinstance(load_model(tmp_path / "f"), RidgeModel)
 
 
-def test_values_are_clipped_to_what_the_task_can_still_pay() -> None:
+def test_values_are_clipped_to_what_the_state_can_still_pay() -> None:
     task = toolbox(3, 3)
     bs = random_states(task, n=8, steps=4)
     values = np.linspace(0, 300, len(bs))  # targets beyond the goal reward of 100
@@ -254,5 +254,55 @@ def test_values_are_clipped_to_what_the_task_can_still_pay() -> None:
     ).model
     h = LiftedRidgeHeuristic(model, task)
     v = h.state_values(bs, np.ones((len(bs), task.n_decisions), dtype=bool))
-    assert h.ceiling == 99.0  # goal 100, one more step at cost 1
-    assert v.max() == 99.0 and v.min() < 50
+    live = np.flatnonzero(~bs.done)
+    ceiling = h.ceiling.values(bs, live)
+    assert ceiling.max() <= 99.0  # goal 100, at least one more step at cost 1
+    assert (v[live] <= ceiling).all() and (v[live] == ceiling).any() and v.min() < 50
+
+
+def test_the_ceiling_bounds_the_optimal_values() -> None:
+    """h_max's distance is admissible, so its value is never below V* (an estimate such as
+    h_add's, which overcounts, would cut optimal values: planting it fails this test)."""
+    from relplan.plan.exact import solve
+
+    task = toolbox(3, 3)
+    bs = random_states(task, n=60, steps=12, seed=3)
+    live = np.flatnonzero(~bs.done)
+    v_star = solve(task).state_values(bs.take(live))
+    ceiling = LiftedRidgeHeuristic(_screw_model(task), task).ceiling.values(bs, live)
+    assert (ceiling >= v_star - 1e-9).all()
+    assert np.isinf(v_star).any() and (ceiling < 96).any()  # dead states; varied bounds
+
+
+def _screw_model(task: GroundTask) -> RidgeModel:
+    """A WL model that values every screw in hand at 20 more (as the small toolboxes teach)."""
+    bs = random_states(task, n=30, steps=8, seed=1)
+    screws = [f for f, t in enumerate(task.facts) if t.startswith("(hasscrew")]
+    values = 40.0 + 20.0 * bs.facts[:, screws].sum(axis=1)
+    ds = Dataset(path="mem", records=records_of(task, bs, values))
+    return fit_model(ds, FeatureKind.WL, lam=1e-3).model
+
+
+def test_a_dead_end_the_relaxation_proves_is_worth_a_dead_end() -> None:
+    """Every arm holding a screw leaves no arm to hold a part: the toolbox family declares
+    no dead end, the model (screws are progress) values the state highly, and h_max proves
+    it dead, so the heuristic gives it the worst return an episode can have."""
+    small, big = toolbox(3, 3), toolbox(5, 5)
+    model = _screw_model(small)
+    h = LiftedRidgeHeuristic(model, big)
+    sim = make_simulator_for(big, "fast")
+    bs = sim.reset(2, np.random.default_rng(0))
+    for f, t in enumerate(big.facts):
+        if t.startswith("(hasscrew"):
+            bs.facts[0, f] = True
+        if t.startswith("(free") and not t.startswith("(free A1)"):
+            bs.facts[1, f] = False  # row 1: only A1 free, four screws: not proven dead
+        if t.startswith("(hasscrew") and not t.startswith("(hasscrew A1)"):
+            bs.facts[1, f] = True
+    bs.facts[0, [f for f, t in enumerate(big.facts) if t.startswith("(free")]] = False
+    raw = model.space.predict(h.graphs.batch(bs, np.arange(2)), h.coef, h.b)
+    assert raw[0] > 100  # the model alone would prefer it to the goal
+    v = h.state_values(bs, sim.applicable(bs))
+    o = big.options
+    assert v[0] == -o.dead_end_cost - o.step_cost * o.horizon
+    assert -50 < v[1] <= 99.0
