@@ -2,6 +2,7 @@
 
     python benchmarks/bench_transfer.py toolbox            # 3x3..4x5 -> 3x3..6x6
     python benchmarks/bench_transfer.py delivery           # 2-4 parcels -> 6 and 12
+    python benchmarks/bench_transfer.py toolbox --planner thts   # the tree search instead
     python benchmarks/bench_transfer.py toolbox --episodes 10 --out /tmp/t   # quicker
 
 For one instance family it
@@ -9,22 +10,28 @@ For one instance family it
 1. collects training data with ``mc`` on the small training instances (greedy episodes
    and exploring ones, as the default recipe; ``relplan collect FILE...`` does the same),
 2. fits ridge on the lifted features WL and PC (λ by 5-fold CV, unreached rows left out),
-3. runs ``mc`` at equal rollouts per decision on every test instance with no heuristic
-   (full rollouts: the planner as ``relplan run --planner mc`` runs it) and with each
-   lifted heuristic (rollouts truncated after ``--depth`` decisions), the same episode
-   seeds for all, and
+3. runs the planner at equal rollouts per decision on every test instance with no
+   heuristic and with each lifted heuristic, the same episode seeds for all: ``mc``
+   (``--planner mc``, the default) with full random rollouts against rollouts truncated
+   after ``--depth`` decisions and valued by the heuristic; or ``thts`` (``--planner
+   thts``: MaxUCT backups, as the default planner) with full random rollouts at the
+   leaves against the heuristic's values at the leaves and in new nodes' initialisation
+   (``relplan run``'s default recipe with the lifted model in place of h_add), and
 4. solves each test instance exactly where the solver finishes (its optimal success
    probability and expected decisions are the reference).
 
-It writes ``transfer-FAMILY.json`` and a markdown table to ``--out`` and the figure
+It writes ``transfer-FAMILY-PLANNER.json`` and a markdown table to ``--out`` and the figure
 (success and steps against instance size) as PNG and SVG. Every random choice flows from
-``--seed``. Timings are ms per decision measured in this run (no cross-run comparison).
+``--seed``. Timings: CPU ms per decision (``time.process_time`` over the episodes, the
+heuristic included; run with ``NUMBA_NUM_THREADS=1``), wall ms in the JSON, and the load
+average at the start and after each run, on this machine only (no cross-run comparison).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import time
@@ -37,11 +44,13 @@ from relplan.ground.task import GroundTask
 from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import DatasetWriter, read_dataset
 from relplan.learn.features import FeatureKind
+from relplan.learn.lifted import DEFAULT_ITERATIONS
 from relplan.learn.lifted_heuristic import LiftedRidgeHeuristic
 from relplan.learn.model import load_model, save_model
 from relplan.learn.train import fit_model
 from relplan.plan.episode import run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.plan.thts import THTSOptions, THTSPlanner
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,12 +119,26 @@ def collect_training(
     return stats
 
 
-def run(task: GroundTask, heuristic, depth: int | None, args: argparse.Namespace) -> dict:
-    opts = MCOptions(rollouts=args.rollouts, depth=depth)
-    planner = MCPlanner(task, opts, heuristic)
-    t0 = time.perf_counter()
+def make_planner(task: GroundTask, heuristic, args: argparse.Namespace):
+    """The planner of the comparison: without a heuristic, full random rollouts; with one,
+    its values where the rollouts are cut (mc) or at the leaves and new nodes (thts)."""
+    if args.planner == "thts":
+        opts_t = THTSOptions(
+            rollouts=args.rollouts,
+            backup="maxuct",
+            depth=None if heuristic is None else 0,
+            init="none" if heuristic is None else "heuristic",
+        )
+        return THTSPlanner(task, opts_t, heuristic)
+    depth = None if heuristic is None else args.depth
+    return MCPlanner(task, MCOptions(rollouts=args.rollouts, depth=depth), heuristic)
+
+
+def run(task: GroundTask, heuristic, args: argparse.Namespace) -> dict:
+    planner = make_planner(task, heuristic, args)
+    t0, c0 = time.perf_counter(), time.process_time()
     summary = run_episodes(task, planner, args.episodes, args.seed + 1000)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     results = summary.episodes
     ok = [r for r in results if r.success]
     decisions = sum(r.steps for r in results)
@@ -130,6 +153,9 @@ def run(task: GroundTask, heuristic, depth: int | None, args: argparse.Namespace
         "return_mean": float(np.mean([r.return_ for r in results])),
         "ms_per_decision": 1000 * sum(r.seconds for r in results) / max(decisions, 1),
         "wall_s": wall,
+        "cpu_s": cpu,
+        "cpu_ms_per_decision": 1000 * cpu / max(decisions, 1),
+        "load_after": os.getloadavg()[0],
     }
 
 
@@ -162,8 +188,9 @@ def figure(result: dict, path: Path) -> None:
         succ = [row["runs"][name]["success"] for row in result["test"]]
         steps = [row["runs"][name]["steps_mean"] for row in result["test"]]
         off = (i - (len(names) - 1) / 2) * 0.08
-        a1.plot(x + off, succ, "o-", label=f"mc + {name}")
-        a2.plot(x + off, [np.nan if s is None else s for s in steps], "o-", label=f"mc + {name}")
+        a1.plot(x + off, succ, "o-", label=f"{result['planner']} + {name}")
+        steps_ = [np.nan if s is None else s for s in steps]
+        a2.plot(x + off, steps_, "o-", label=f"{result['planner']} + {name}")
     ex = [row["exact"] for row in result["test"]]
     ex_x = [i for i, e in enumerate(ex) if e and e.get("solved")]
     if ex_x:
@@ -178,10 +205,7 @@ def figure(result: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
     a1.set_ylim(-0.05, 1.05)
     a1.legend(fontsize=8)
-    fig.suptitle(
-        f"{result['family']}: mc, {result['rollouts']} rollouts/decision, "
-        f"depth {result['depth']} with a heuristic, {result['episodes']} episodes"
-    )
+    fig.suptitle(f"{result['family']}: {result['setting']}, {result['episodes']} episodes")
     fig.tight_layout()
     for ext in ("png", "svg"):
         fig.savefig(path.with_suffix(f".{ext}"))
@@ -190,14 +214,17 @@ def figure(result: dict, path: Path) -> None:
 
 def table(result: dict) -> str:
     names = ["none", *result["heuristics"]]
-    head = "| instance | " + " | ".join(f"mc + {n}" for n in names) + " | exact |"
+    head = "| instance | " + " | ".join(f"{result['planner']} + {n}" for n in names) + " | exact |"
     lines = [head, "|" + " --- |" * (len(names) + 2)]
     for row in result["test"]:
         cells = []
         for n in names:
             r = row["runs"][n]
             steps = "—" if r["steps_mean"] is None else f"{r['steps_mean']:.1f}"
-            cells.append(f"{100 * r['success']:.0f}%, {steps} steps, {r['ms_per_decision']:.0f} ms")
+            cells.append(
+                f"{r['successes']}/{r['episodes']}, {steps} steps, {r['dead_ends']} dead ends, "
+                f"{r['cpu_ms_per_decision']:.0f} ms"
+            )
         e = row["exact"]
         ex = (
             f"P* = {e['success']:.2f}, {e['expected_decisions']:.1f} decisions"
@@ -208,11 +235,26 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def setting(args: argparse.Namespace) -> str:
+    if args.planner == "thts":
+        return (
+            f"thts (MaxUCT), {args.rollouts} trials/decision; none: random rollouts at the "
+            "leaves; a heuristic: its values at the leaves and in new nodes"
+        )
+    return (
+        f"mc (max backup), {args.rollouts} rollouts/decision; none: full random rollouts; "
+        f"a heuristic: rollouts cut after {args.depth} decisions"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("family", choices=sorted(FAMILIES))
+    p.add_argument("--planner", choices=("mc", "thts"), default="mc")
+    p.add_argument("--kinds", default="WL,PC", help="lifted feature kinds to compare")
+    p.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS, help="WL iterations")
     p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--rollouts", type=int, default=50)
+    p.add_argument("--rollouts", type=int, default=None, help="default: 50 (mc), 100 (thts)")
     p.add_argument("--depth", type=int, default=10)
     p.add_argument("--train-rollouts", type=int, default=200)
     p.add_argument("--train-greedy", type=int, default=6)
@@ -223,6 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "results-data" / "transfer")
     p.add_argument("--figure", type=Path, default=None)
     args = p.parse_args(argv)
+    if args.rollouts is None:
+        args.rollouts = 100 if args.planner == "thts" else 50
     module, train_sizes, test_sizes, size_label = FAMILIES[args.family]
     if args.only:
         test_sizes = [s for s in test_sizes if label(s) in args.only.split(",")]
@@ -239,9 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     ds = read_dataset(data)
     models = {}
     fits = {}
-    for kind in (FeatureKind.WL, FeatureKind.PC):
+    for kind in (FeatureKind(k) for k in args.kinds.split(",")):
         base = args.out / f"model-{args.family}-{kind.value}"
-        res = fit_model(ds, kind, seed=args.seed, drop_unreached=True)
+        res = fit_model(ds, kind, seed=args.seed, drop_unreached=True, iterations=args.iterations)
         save_model(res.model, base)
         models[f"ridge-{kind.value}"] = load_model(base)
         info = res.model.meta.training
@@ -259,20 +303,24 @@ def main(argv: list[str] | None = None) -> int:
         "train": [label(s) for s in train_sizes],
         "train_records": len(ds),
         "fits": fits,
+        "planner": args.planner,
+        "setting": setting(args),
+        "iterations": args.iterations,
         "rollouts": args.rollouts,
-        "depth": args.depth,
+        "depth": args.depth if args.planner == "mc" else 0,
         "episodes": args.episodes,
         "seed": args.seed,
         "cpu": cpu_name(),
+        "load_at_start": os.getloadavg()[0],
         "heuristics": list(models),
         "test": [],
     }
     for size in test_sizes:
         task = task_of(module, size)
         row = {"size": label(size), "facts": task.n_facts, "runs": {}}
-        row["runs"]["none"] = run(task, None, None, args)
+        row["runs"]["none"] = run(task, None, args)
         for name, model in models.items():
-            row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, name), args.depth, args)
+            row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, name), args)
         row["exact"] = exact(task, args.max_states)
         result["test"].append(row)
         print(
@@ -280,14 +328,15 @@ def main(argv: list[str] | None = None) -> int:
             + "; ".join(
                 f"{n} {100 * r['success']:.0f}% "
                 f"{'-' if r['steps_mean'] is None else round(r['steps_mean'], 1)} steps "
-                f"{r['ms_per_decision']:.0f} ms"
+                f"{r['cpu_ms_per_decision']:.0f} CPU ms"
                 for n, r in row["runs"].items()
             ),
             flush=True,
         )
-    (args.out / f"transfer-{args.family}.json").write_text(json.dumps(result, indent=2) + "\n")
-    (args.out / f"transfer-{args.family}.md").write_text(table(result) + "\n")
-    fig = args.figure or ROOT / "docs" / "figures" / f"transfer-{args.family}"
+    stem = f"transfer-{args.family}-{args.planner}"
+    (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2) + "\n")
+    (args.out / f"{stem}.md").write_text(table(result) + "\n")
+    fig = args.figure or ROOT / "docs" / "figures" / stem
     figure(result, fig)
     print(table(result))
     print(f"CPU: {result['cpu']}")

@@ -34,6 +34,7 @@ from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import SCHEMA_VERSION, Dataset, DatasetWriter, read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind
+from relplan.learn.lifted import DEFAULT_ITERATIONS
 from relplan.learn.model import FORMAT_VERSION, RidgeModel, load_model, save_model
 from relplan.learn.train import TrainResult, fit_model
 from relplan.plan.heuristic import Heuristic
@@ -347,7 +348,10 @@ def default_lifted_model(
         raise LearnError("the task has no domain signature", "ground it with this relplan")
     key = recipe.key()
     d = cache_root() / f"signature-{task.signature.hash}"
-    data, base = d / f"data-{key}.jsonl", d / f"model-{kind.value}-{key}"
+    # the WL iterations name the model (not the data): a changed default refits, and
+    # reuses the collected states
+    it = f"-h{DEFAULT_ITERATIONS}" if kind is FeatureKind.WL else ""
+    data, base = d / f"data-{key}.jsonl", d / f"model-{kind.value}{it}-{key}"
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

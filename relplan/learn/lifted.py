@@ -35,7 +35,10 @@ from relplan.learn.errors import LearnError
 from relplan.learn.features import Design, value_rows
 from relplan.learn.state_graph import U64, GraphBatch, colour_of, graphs_from_records
 
-DEFAULT_ITERATIONS = 2
+# Four iterations (not WL-GOOSE's two): on the transfer benchmark (mc, 50 rollouts, depth
+# 10, 10 episodes each) 2 -> 4 took delivery 4x12x6 from 2/10 to 8/10 successes and the
+# toolbox 5x5 / 6x6 from 36.4 / 44.1 to 27.3 / 40.2 mean steps (docs/heuristics.md).
+DEFAULT_ITERATIONS = 4
 LIFTED_KINDS = ("WL", "PC")
 
 _M1 = U64(0xBF58476D1CE4E5B9)

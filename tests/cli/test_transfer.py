@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 from relplan.cli import app
 from relplan.gen import toolbox_family as tf
 from relplan.learn.dataset import read_dataset
+from relplan.learn.lifted import DEFAULT_ITERATIONS
 
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
@@ -42,7 +43,8 @@ def test_collect_fit_and_run_a_lifted_model_on_a_bigger_instance(tmp_path: Path)
     assert sorted({r.episode for r in ds.records}) == [0, 1, 2, 3]  # numbered on
     r = invoke("fit", str(data), "--features", "WL", "-o", str(tmp_path / "m"))
     assert r.exit_code == 0, r.output
-    assert "of 2 instances" in r.output and "colours after 2 iterations" in r.output
+    assert "of 2 instances" in r.output
+    assert f"colours after {DEFAULT_ITERATIONS} iterations" in r.output
     (big,) = write_family(tmp_path, (5, 5))
     r = invoke(
         "run", big, "--heuristic", "ridge-WL", "--model", str(tmp_path / "m"),
