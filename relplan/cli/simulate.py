@@ -93,7 +93,12 @@ def _print_text(results: list[Episode]) -> None:
             f"time {e.time:g}, return {e.ret:g}"
         )
         for k, s in enumerate(e.trace or (), 1):
-            change = " ".join([*(f"+{f}" for f in s.added), *(f"-{f}" for f in s.removed)])
+            change = " ".join(
+                [
+                    *(f"+{f}" + (f"={s.started[f]:g}" if f in s.started else "") for f in s.added),
+                    *(f"-{f}" for f in s.removed),
+                ]
+            )
             lines.append(f"  {k:4d}. {s.decision:<36} t={s.time:<6g} r={s.reward:<6g} {change}")
     n = len(results)
     total = sum(e.decisions for e in results)

@@ -85,6 +85,12 @@ def _print_text(file: Path, sol: Solution, trajectory: Trajectory, seed: int) ->
         ("expected decisions (given success)", _fmt(sol.expected_decisions)),
         ("optimal expected return", _fmt(sol.expected_return)),
     ]
+    if task.options.time_cost != 0:
+        # time costs: the return-optimal policy's time beside its decisions
+        rows += [
+            ("optimal policy: expected decisions", _fmt(sol.policy_expected_decisions)),
+            ("optimal policy: expected time", _fmt(sol.policy_expected_time)),
+        ]
     for label, value in rows:
         out.print(f"  {label:<36} {value}", markup=False)
     out.print(f"  (discount {task.options.discount:g}, {horizon})", markup=False)

@@ -20,6 +20,7 @@ import math
 from collections import defaultdict
 from dataclasses import dataclass
 
+from relplan.ground.durations import Distribution
 from relplan.ground.signature import domain_signature
 from relplan.ground.task import (
     DEFAULT_MAX_GROUNDINGS,
@@ -320,14 +321,14 @@ class Grounder:
 
         # Relaxed reachability.
         reach: set[Key] = set()
-        start_timers: list[tuple[Key, float]] = []
+        start_timers: list[tuple[Key, float | Distribution]] = []
         for lit in d.start:
             if self.is_static(lit):
                 continue
             k = self._key(lit, {})
             reach.add(k)
             if lit.duration is not None:
-                start_timers.append((k, lit.duration))
+                start_timers.append((k, _length(lit)))
                 reach.add((True, lit.predicate, k[2]))
         # Semi-naive: each pass joins only with the facts the previous pass added, and
         # every substitution found is kept for the instantiation below.
@@ -422,7 +423,10 @@ class Grounder:
         init = tuple(
             sorted(index[self._key(lit, {})] for lit in d.start if not self.is_static(lit))
         )
-        init_timers = tuple(sorted((index[k], float(dur)) for k, dur in start_timers))
+        init_timers = tuple(sorted((index[k], _mean(dur)) for k, dur in start_timers))
+        init_random = tuple(
+            sorted((index[k], d) for k, d in start_timers if isinstance(d, Distribution))
+        )
         return GroundTask(
             name=d.name,
             problem=d.problem,
@@ -444,6 +448,7 @@ class Grounder:
             static_facts=tuple(
                 fact_text(k[1], k[2]) for k in sorted(self.static_true, key=self._fact_sort_key)
             ),
+            init_random=init_random,
         )
 
     def _fact_sort_key(self, k: Key) -> tuple:
@@ -455,7 +460,7 @@ class Grounder:
 
     def _outcome_template(
         self, out: A.Outcome
-    ) -> list[tuple[int, bool, str, tuple[str, ...], float]]:
+    ) -> list[tuple[int, bool, str, tuple[str, ...], float | Distribution]]:
         """An outcome's literals as (kind, terminate, predicate, args, duration); kind:
         0 delete, 1 delete with a wildcard, 2 start, 3 add."""
         rows = []
@@ -466,9 +471,7 @@ class Grounder:
                 kind = 2
             else:
                 kind = 3
-            rows.append(
-                (kind, lit.terminate, lit.predicate, tuple(lit.args), float(lit.duration or 0.0))
-            )
+            rows.append((kind, lit.terminate, lit.predicate, tuple(lit.args), _length(lit)))
         return rows
 
     def _effect(self, template, sub: dict[str, str], index, tables) -> Effect:
@@ -496,7 +499,10 @@ class Grounder:
         return Effect(
             adds=tuple(sorted(adds - starts.keys())),
             deletes=tuple(sorted(deletes)),
-            starts=tuple(sorted(starts.items())),
+            starts=tuple(sorted((f, _mean(d)) for f, d in starts.items())),
+            random_starts=tuple(
+                sorted((f, d) for f, d in starts.items() if isinstance(d, Distribution))
+            ),
         )
 
     def goal(self, index) -> tuple[Conjunction, bool]:
@@ -548,6 +554,17 @@ class Grounder:
                 )
                 out.add(Conjunction(pos, neg))
         return tuple(sorted(out, key=lambda c: (c.pos, c.neg)))
+
+
+def _length(lit: A.Literal) -> float | Distribution:
+    """A literal's duration: its fixed length, or its distribution (0.0 when none)."""
+    if isinstance(lit.duration, A.Duration):
+        return Distribution.of(lit.duration)
+    return float(lit.duration or 0.0)
+
+
+def _mean(d: float | Distribution) -> float:
+    return d.mean if isinstance(d, Distribution) else d
 
 
 def _template(lit: A.Literal) -> tuple[bool, str, tuple[str, ...]]:

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from relplan.ground.durations import Distribution
+
 if TYPE_CHECKING:
     from relplan.ground.signature import DomainSignature
 
@@ -22,11 +24,17 @@ DEFAULT_MAX_GROUNDINGS = 10**7
 
 @dataclass(frozen=True)
 class Effect:
-    """One outcome: delete, then add, then start activities (add with a timer)."""
+    """One outcome: delete, then add, then start activities (add with a timer).
+
+    ``starts`` lists every started activity with its length; for one whose length is
+    random that is the distribution's mean (what the heuristics and the determinisation
+    use), and ``random_starts`` gives its distribution: the simulators draw the length
+    when the activity starts (docs/semantics.md, "Random durations")."""
 
     adds: tuple[int, ...] = ()
     deletes: tuple[int, ...] = ()
     starts: tuple[tuple[int, float], ...] = ()
+    random_starts: tuple[tuple[int, Distribution], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,27 @@ class GroundTask:
     signature: DomainSignature | None = None
     # facts that hold in every state (no rule changes them), compiled out of ``facts``
     static_facts: tuple[str, ...] = ()
+    # start-state activities with a random length (``init_timers`` holds their means)
+    init_random: tuple[tuple[int, Distribution], ...] = ()
+
+    @property
+    def random_durations(self) -> bool:
+        """Whether some activity has a random length."""
+        return bool(self.init_random) or any(
+            e.random_starts for r in (*self.decisions, *self.world_rules) for e in r.outcomes
+        )
+
+    @property
+    def continuous_durations(self) -> list[str]:
+        """The continuous distributions of the task, as written (for error messages)."""
+        found = {
+            str(d)
+            for r in (*self.decisions, *self.world_rules)
+            for e in r.outcomes
+            for _, d in e.random_starts
+            if not d.discrete
+        } | {str(d) for _, d in self.init_random if not d.discrete}
+        return sorted(found)
 
     @property
     def n_facts(self) -> int:

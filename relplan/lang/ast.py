@@ -48,16 +48,34 @@ class Node(BaseModel):
     span: Span = Field(default=NO_SPAN, repr=False)
 
 
+class Duration(Node):
+    """A random duration as written: `discrete(1.0 2.0 p=[.5 .5])`, `uniform(1.0 3.0)`,
+    `exponential(2.0)`. ``family`` is any name (the checker reports an unknown one) and
+    ``args`` its numbers in order; ``probabilities`` is the discrete family's `p=[...]`."""
+
+    family: str
+    args: tuple[float, ...] = ()
+    probabilities: tuple[float, ...] | None = None
+
+    def __str__(self) -> str:
+        words = [format_duration(a) for a in self.args]
+        if self.probabilities is not None:
+            words.append("p=[" + " ".join(format_probability(p) for p in self.probabilities) + "]")
+        return f"{self.family}({' '.join(words)})"
+
+
 class Literal(Node):
-    """`(pred a b)`, `(pred a b)!`, `(act a b)=1.0` or `(Terminate act a b)`.
+    """`(pred a b)`, `(pred a b)!`, `(act a b)=1.0`, `(act a b)=uniform(1.0 3.0)` or
+    `(Terminate act a b)`.
 
     For a Terminate literal, ``predicate`` is the activity name and ``terminate`` is true.
+    ``duration`` is a fixed length (a float) or a random one (a :class:`Duration`).
     """
 
     predicate: str
     args: tuple[str, ...] = ()
     negated: bool = False
-    duration: float | None = None
+    duration: float | Duration | None = None
     terminate: bool = False
 
     def __str__(self) -> str:
@@ -66,7 +84,9 @@ class Literal(Node):
         text = f"({inner})"
         if self.negated:
             text += "!"
-        if self.duration is not None:
+        if isinstance(self.duration, Duration):
+            text += f"={self.duration}"
+        elif self.duration is not None:
             text += f"={format_duration(self.duration)}"
         return text
 
@@ -263,6 +283,16 @@ def format_duration(x: float) -> str:
     """Durations keep the thesis's look: `=1.0`, `=2.5`."""
     x = float(x)
     return f"{int(x)}.0" if x.is_integer() and abs(x) < 1e15 else repr(x)
+
+
+def format_probability(p: float) -> str:
+    """Probabilities keep the thesis's spelling: `.9`, `.25`, `1`, `0`."""
+    text = "1e999" if p == float("inf") else "-1e999" if p == float("-inf") else format_number(p)
+    if text.startswith("0."):
+        return text[1:]
+    if text.startswith("-0."):
+        return "-" + text[2:]
+    return text
 
 
 def structure(node: Any) -> Any:

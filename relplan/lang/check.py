@@ -11,6 +11,7 @@ from collections.abc import Iterable
 
 from relplan.lang import ast as A
 from relplan.lang.diagnostics import Diagnostic, error, warning
+from relplan.lang.durations import FAMILIES
 
 RESERVED = {A.TERMINATE, A.WILDCARD, "WAIT", A.ROOT_TYPE}
 
@@ -216,7 +217,7 @@ class _Checker:
                 self.out.append(
                     error(
                         "RP207",
-                        f"a duration `={A.format_duration(lit.duration)}` is only allowed on an "
+                        f"a duration `={_duration_text(lit.duration)}` is only allowed on an "
                         f"activity started in an effect or the start state, not in {where}",
                         lit.span,
                         "remove `=...`; a precondition only tests whether the fact holds",
@@ -231,7 +232,9 @@ class _Checker:
                         f"move `({decl.name} ...)` into the `activities {{ ... }}` block",
                     )
                 )
-            elif not (lit.duration > 0) or math.isinf(lit.duration):
+            elif isinstance(lit.duration, A.Duration):
+                self.distribution(lit.duration)
+            elif not _positive(lit.duration):
                 self.out.append(
                     error(
                         "RP204",
@@ -379,6 +382,78 @@ class _Checker:
                 error("RP203", f"{owner} has no effect set", rule.span, "add `{ ... }` effects")
             )
 
+    def distribution(self, d: A.Duration) -> None:
+        """A random duration: a known family, its parameters, positive lengths, and for
+        the discrete family a support with probabilities that sum to 1."""
+        fam = FAMILIES.get(d.family)
+        known = ", ".join(f"`{f.example}`" for f in FAMILIES.values())
+        if fam is None:
+            self.out.append(
+                error(
+                    "RP212",
+                    f"unknown duration distribution `{d.family}`",
+                    d.span,
+                    _did_you_mean(d.family, list(FAMILIES)) or f"the families are {known}",
+                )
+            )
+            return
+        if not fam.discrete:
+            if d.probabilities is not None:
+                self.out.append(
+                    error(
+                        "RP213",
+                        f"`{fam.name}` takes no `p=[...]`; only `discrete` has probabilities",
+                        d.span,
+                        f"write `{fam.example}`",
+                    )
+                )
+            if len(d.args) != len(fam.params):
+                self.out.append(
+                    error(
+                        "RP213",
+                        f"`{fam.name}` takes {len(fam.params)} number(s) "
+                        f"({' '.join(fam.params)}), got {len(d.args)}",
+                        d.span,
+                        f"write e.g. `{fam.example}`",
+                    )
+                )
+                return
+        if not d.args:
+            self.out.append(
+                error(
+                    "RP214",
+                    f"`{d}` has an empty support: it lists no length",
+                    d.span,
+                    f"list the possible lengths with their probabilities: `{fam.example}`",
+                )
+            )
+            return
+        bad = next((a for a in d.args if not _positive(a)), None)
+        if bad is not None:
+            what = "length" if fam.discrete else f"parameter `{fam.params[d.args.index(bad)]}`"
+            self.out.append(
+                error(
+                    "RP204",
+                    f"{what} {A.format_number(bad)} of `{d}` must be a positive finite number",
+                    d.span,
+                    "an activity takes some time: lengths and parameters are positive",
+                )
+            )
+            return
+        if fam.name == "uniform" and not d.args[0] < d.args[1]:
+            self.out.append(
+                error(
+                    "RP213",
+                    f"`{d}` needs low < high",
+                    d.span,
+                    "for a fixed length write the number itself, e.g. `=2.0`",
+                )
+            )
+        if fam.discrete and d.probabilities is not None:
+            self.probability_list(
+                d.probabilities, len(d.args), f"the duration `{d}`", d.span, "length"
+            )
+
     def unbound_variables(self, rule: A.Rule, owner: str) -> None:
         """An untyped variable that no positive precondition mentions ranges over every
         object; in an effect that is almost always a mistake."""
@@ -414,14 +489,20 @@ class _Checker:
                     )
                 )
             return
-        ps = rule.probabilities
+        self.probability_list(rule.probabilities, n, owner, rule.span, "outcome set")
+
+    def probability_list(
+        self, ps: tuple[float, ...], n: int, owner: str, span: A.Span, per: str
+    ) -> None:
+        """`p=[...]` of a rule (one per outcome set) or of a discrete duration (one per
+        length): the count, each in [0, 1], the sum 1."""
         if len(ps) != n:
             self.out.append(
                 error(
                     "RP203",
-                    f"{owner} has {n} outcome set(s) but {len(ps)} probabilities",
-                    rule.span,
-                    "give one probability per outcome set, in the same order",
+                    f"{owner} has {n} {per}(s) but {len(ps)} probabilities",
+                    span,
+                    f"give one probability per {per}, in the same order",
                 )
             )
         bad = [p for p in ps if not (0.0 <= p <= 1.0)]
@@ -430,7 +511,7 @@ class _Checker:
                 error(
                     "RP201",
                     f"probability {A.format_number(bad[0])} in {owner} is outside [0, 1]",
-                    rule.span,
+                    span,
                     "probabilities are numbers between 0 and 1",
                 )
             )
@@ -439,7 +520,7 @@ class _Checker:
                 error(
                     "RP202",
                     f"the probabilities of {owner} sum to {sum(ps):.6g}, not 1",
-                    rule.span,
+                    span,
                     "make the numbers in `p=[...]` add up to 1",
                 )
             )
@@ -626,6 +707,14 @@ def _article(word: str) -> str:
 
 def _example(kind: str) -> str:
     return {"bool": "on", "unit": "0.95", "count": "100"}.get(kind, "1")
+
+
+def _positive(x: float) -> bool:
+    return x > 0 and not math.isinf(x)
+
+
+def _duration_text(d: float | A.Duration) -> str:
+    return str(d) if isinstance(d, A.Duration) else A.format_duration(d)
 
 
 def _did_you_mean(name: str, candidates: Iterable[str]) -> str:

@@ -138,19 +138,18 @@ def _lit(lit: A.Literal) -> str:
     text = "(" + " ".join((head, *lit.args)) + ")"
     if lit.negated:
         text += "!"
-    if lit.duration is not None:
+    if isinstance(lit.duration, A.Duration):
+        d = lit.duration
+        words = [_num(a, duration=True) for a in d.args]
+        if d.probabilities is not None:
+            words.append("p=[" + " ".join(_prob(p) for p in d.probabilities) + "]")
+        text += f"={d.family}({' '.join(words)})"
+    elif lit.duration is not None:
         text += "=" + _num(lit.duration, duration=True)
     return text
 
 
-def _prob(p: float) -> str:
-    """Probabilities keep the thesis's spelling: `.9`, `.25`, `1`, `0`."""
-    text = _num(p)
-    if text.startswith("0."):
-        return text[1:]
-    if text.startswith("-0."):
-        return "-" + text[2:]
-    return text
+_prob = A.format_probability
 
 
 # Settings that are factors rather than amounts keep a decimal point (`discount = 1.0`).

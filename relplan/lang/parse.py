@@ -258,7 +258,20 @@ class _ToAst(Transformer):
         )
 
     def duration(self, ch):
-        return self._number(ch[0])
+        return ch[0] if isinstance(ch[0], A.Duration) else self._number(ch[0])
+
+    @v_args(meta=True)
+    def distribution(self, meta, ch):
+        name, *numbers, probs = ch
+        return A.Duration(
+            span=self._s(meta),
+            family=str(name),
+            args=tuple(self._number(t) for t in numbers),
+            probabilities=probs,
+        )
+
+    def dist_probabilities(self, ch):
+        return tuple(self._number(t) for t in ch)
 
 
 def _describe_token(tok: Token | None) -> str:

@@ -92,6 +92,7 @@ class StateSpace:
     tr_prob: np.ndarray  # (T,)
     tr_reward: np.ndarray  # (T,)
     initial: list[tuple[float, int]]
+    sa_duration: np.ndarray | None = None  # (K,) the time each pair's decision takes
 
     @property
     def n_states(self) -> int:
@@ -160,6 +161,7 @@ def enumerate_states(model: OutcomeModel, max_states: int) -> StateSpace:
     sa_ptr = [0]
     sa_state: list[int] = []
     sa_decision: list[int] = []
+    sa_duration: list[float] = []
     tr_ptr = [0]
     tr_next: list[int] = []
     tr_prob: list[float] = []
@@ -179,6 +181,7 @@ def enumerate_states(model: OutcomeModel, max_states: int) -> StateSpace:
                 tr_reward.append(model.reward(m2, duration, success[j], dead[j]))
             sa_state.append(s)
             sa_decision.append(d)
+            sa_duration.append(duration)
             tr_ptr.append(len(tr_next))
         sa_ptr.append(len(sa_state))
         s += 1
@@ -198,6 +201,7 @@ def enumerate_states(model: OutcomeModel, max_states: int) -> StateSpace:
         tr_prob=np.array(tr_prob, dtype=np.float64),
         tr_reward=np.array(tr_reward, dtype=np.float64),
         initial=initial,
+        sa_duration=np.array(sa_duration, dtype=np.float64),
     )
 
 
@@ -338,6 +342,7 @@ class Solution:
     # with other rewards than a step cost it need not be the max-probability policy.
     policy_success_probability: float | None = None
     policy_expected_decisions: float | None = None
+    policy_expected_time: float | None = None  # the time to the end of the episode
 
     # -- lookups -----------------------------------------------------------------------
 
@@ -518,6 +523,7 @@ class Solution:
             "policy": {
                 "success_probability": self.policy_success_probability,
                 "expected_decisions": self.policy_expected_decisions,
+                "expected_time": self.policy_expected_time,
             },
             "convergence": {k: v.to_json() for k, v in self.convergence.items()},
             "notes": list(self.notes),
@@ -830,21 +836,26 @@ def _policy_figures(space: StateSpace, pairs: np.ndarray) -> dict[str, float | N
     none: dict[str, float | None] = {
         "policy_success_probability": None,
         "policy_expected_decisions": None,
+        "policy_expected_time": None,
     }
+    assert space.sa_duration is not None
+    durations = np.repeat(space.sa_duration, np.diff(space.tr_ptr))
     reaches = np.where(space.success[space.tr_next], 1.0, 0.0)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         try:
             steps = _evaluate_policy(space, pairs, unknown, 1.0, None, np.ones(len(space.tr_next)))
             prob = _evaluate_policy(space, pairs, unknown, 1.0, None, reaches)
+            elapsed = _evaluate_policy(space, pairs, unknown, 1.0, None, durations)
         except (RuntimeError, ValueError):
             return none
-    if not (np.all(np.isfinite(steps[unknown])) and np.all(np.isfinite(prob[unknown]))):
+    if not all(np.all(np.isfinite(x[unknown])) for x in (steps, prob, elapsed)):
         return none
     prob = np.where(space.success, 1.0, prob)
     return {
         "policy_success_probability": min(_initial_mean(space, prob), 1.0),
         "policy_expected_decisions": _initial_mean(space, steps),
+        "policy_expected_time": _initial_mean(space, elapsed),
     }
 
 
@@ -899,6 +910,15 @@ def solve(
     if max_states < 1:
         raise SolverError(
             f"max_states must be at least 1, got {max_states}", "pass --max-states 1000"
+        )
+    continuous = task.continuous_durations
+    if continuous:
+        raise SolverError(
+            f"the exact solver cannot solve continuous durations ({', '.join(continuous)}): "
+            "every draw leaves a different timer in the state, so the reachable states "
+            "cannot be enumerated",
+            "discretise them (e.g. `uniform(1.0 3.0)` as `discrete(1.0 2.0 3.0)`), or plan "
+            "with a sampling planner: `relplan run FILE --planner mc` (or uct, thts)",
         )
     t0 = time.perf_counter()
     model = OutcomeModel(task)

@@ -9,6 +9,9 @@ is checked and benchmarked against.
 Draw order (both implementations): per step one uniform per row for the decision's
 outcome, then per chaining round one uniform per row and ground world rule, for as
 long as any row's chaining is still going. A row that is already done is left as it is.
+Activities started with a random length take one more uniform each, per phase (the
+decision's effect or the start state, then each chaining round) in one ``lengths`` call
+over the (row, fact) pairs in increasing row-then-fact order, made only when a pair exists.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from relplan.ground.task import GroundTask
+from relplan.ground.task import Effect, GroundTask
 from relplan.sim import reference as R
 
 
@@ -101,6 +104,10 @@ class BatchDraws(Protocol):
 
     def round(self, n: int, rules: int) -> np.ndarray: ...
 
+    def lengths(self, rows: np.ndarray, facts: np.ndarray) -> np.ndarray:
+        """One uniform per (row, activity fact) pair starting with a random length."""
+        ...
+
 
 class RngBatchDraws:
     def __init__(self, rng: np.random.Generator):
@@ -111,6 +118,9 @@ class RngBatchDraws:
 
     def round(self, n: int, rules: int) -> np.ndarray:
         return self.rng.random((n, rules))
+
+    def lengths(self, rows: np.ndarray, facts: np.ndarray) -> np.ndarray:
+        return self.rng.random(len(rows))
 
 
 class RecordingDraws:
@@ -128,6 +138,11 @@ class RecordingDraws:
     def round(self, n: int, rules: int) -> np.ndarray:
         u = self.inner.round(n, rules)
         self.log.append(("round", u.copy()))
+        return u
+
+    def lengths(self, rows: np.ndarray, facts: np.ndarray) -> np.ndarray:
+        u = self.inner.lengths(rows, facts)
+        self.log.append(("lengths", u.copy()))
         return u
 
 
@@ -153,21 +168,19 @@ class Simulator(Protocol):
         ...
 
 
-class _RowDraws:
-    """Per-row view of batch draws for the reference interpreter."""
-
-    def __init__(self, u_dec: float, rounds: list[np.ndarray]):
-        self.u_dec = u_dec
-        self.rounds = rounds
-        self.k = 0
-
-    def decision(self) -> float:
-        return self.u_dec
-
-    def round(self, n: int) -> Sequence[float]:
-        u = self.rounds[self.k]
-        self.k += 1
-        return u
+def batch_lengths(
+    chosen: Sequence[tuple[int, Sequence[Effect]]], draws: BatchDraws
+) -> dict[int, dict[int, float]]:
+    """The uniforms of one phase's random lengths: ``chosen`` is (row, effects) in row
+    order; one ``lengths`` call for all pairs, none when there is none."""
+    pairs = [(b, f) for b, effects in chosen for f in R.random_facts(effects)]
+    out: dict[int, dict[int, float]] = {b: {} for b, _ in chosen}
+    if pairs:
+        rows = np.array([b for b, _ in pairs], dtype=np.int64)
+        facts = np.array([f for _, f in pairs], dtype=np.int64)
+        for (b, f), u in zip(pairs, draws.lengths(rows, facts).tolist(), strict=True):
+            out[b][f] = u
+    return out
 
 
 class ReferenceBatch:
@@ -193,12 +206,15 @@ class ReferenceBatch:
                     [r.name for x in firing for r in x[3]], task.options.max_chaining
                 )
             u = draws.round(n, len(rules))
+            chosen = [
+                (b, [r.outcomes[R.choose_outcome(r.probabilities, u[b, r.index])] for r in fr])
+                for b, _, _, fr in firing
+            ]
+            lengths = batch_lengths(chosen, draws)
             still = []
-            for b, f, t, fr in firing:
+            for (b, f, t, _), (_, effects) in zip(firing, chosen, strict=True):
                 before = (frozenset(f), tuple(sorted(t.items())))
-                R.apply_effects(
-                    f, t, [r.outcomes[R.choose_outcome(r.probabilities, u[b, r.index])] for r in fr]
-                )
+                R.apply_effects(f, t, effects, lengths[b])
                 if (frozenset(f), tuple(sorted(t.items()))) != before:
                     still.append((b, f, t))
             active = still
@@ -206,7 +222,15 @@ class ReferenceBatch:
 
     def reset(self, n: int, rng: np.random.Generator | BatchDraws) -> BatchState:
         draws = as_draws(rng)
-        rows = [(b, set(self.task.init), dict(self.task.init_timers)) for b in range(n)]
+        task = self.task
+        timers = dict(task.init_timers)
+        rows = [(b, set(task.init), dict(timers)) for b in range(n)]
+        if task.init_random and n:
+            facts = np.array([f for f, _ in task.init_random], dtype=np.int64)
+            u = draws.lengths(np.repeat(np.arange(n), facts.size), np.tile(facts, n))
+            for b, t in enumerate(rows):
+                for j, (f, d) in enumerate(task.init_random):
+                    t[2][f] = d.length(float(u[b * facts.size + j]))
         self._chain_rows(rows, draws, n)
         states = [R.State(frozenset(f), tuple(sorted(t.items()))) for _, f, t in rows]
         return BatchState.from_states(self.task, states)
@@ -230,6 +254,7 @@ class ReferenceBatch:
         done = bs.done.copy()
         rows = []
         durations = {}
+        chosen: list[tuple[int, list[Effect]]] = []
         for b in range(n):
             if done[b]:
                 continue
@@ -240,10 +265,13 @@ class ReferenceBatch:
                 durations[b] = R.wait(task, facts, timers)
             else:
                 durations[b] = 0.0
-                R.apply_effects(
-                    facts, timers, [rule.outcomes[R.choose_outcome(rule.probabilities, u_dec[b])]]
-                )
+                chosen.append((b, [rule.outcomes[R.choose_outcome(rule.probabilities, u_dec[b])]]))
             rows.append((b, facts, timers))
+        lengths = batch_lengths(chosen, draws)
+        effects_of = dict(chosen)
+        for b, facts, timers in rows:
+            if b in effects_of:
+                R.apply_effects(facts, timers, effects_of[b], lengths[b])
         self._chain_rows(rows, draws, n)
         for b, facts, timers in rows:
             f = frozenset(facts)

@@ -41,9 +41,11 @@ try:  # scipy's CSR x dense kernel without the operator's Python dispatch (~45 u
 except ImportError:  # pragma: no cover - a scipy without the private module
     _csr_matvecs = None
 
+from relplan.ground.durations import Distribution, encode, lengths
 from relplan.ground.task import Effect, GroundRule, GroundTask
 from relplan.sim.batch import BatchDraws, BatchState, as_draws
 from relplan.sim.reference import EPS, IDLE_WAIT, ChainingError
+from relplan.sim.streams import check_length_slots
 
 
 class ConjunctionMatrix:
@@ -153,6 +155,18 @@ class _EffectTable:
         for i, e in enumerate(effects):
             for j, (_, d) in enumerate(e.starts):
                 self.st_dur[i, j] = d
+        # Random lengths: the distribution of each start (-1: fixed), into ``dists``.
+        self.dists: list[Distribution] = []
+        number: dict[Distribution, int] = {}
+        self.st_dist = np.full((len(effects), widths[3]), -1, dtype=np.int64)
+        for i, e in enumerate(effects):
+            drawn = dict(e.random_starts)
+            for j, (f, _) in enumerate(e.starts):
+                if f in drawn:
+                    self.st_dist[i, j] = number.setdefault(drawn[f], len(number))
+        self.dists = list(number)
+        self.random = bool(self.dists)
+        self.encoded = encode(self.dists)
 
     def positions(self, base: np.ndarray, e: np.ndarray):
         """Flat positions touched by effects ``e`` applied to rows starting at ``base``:
@@ -168,6 +182,22 @@ class _EffectTable:
             idx[:, st][st_ok],
             self.st_dur.take(e, axis=0)[st_ok],
         )
+
+    def draw(
+        self, e: np.ndarray, starts: np.ndarray, durs: np.ndarray, n_facts: int, draws: BatchDraws
+    ) -> None:
+        """Replace, in ``durs``, the lengths of the random starts among ``starts`` (the flat
+        positions :meth:`positions` gave for effects ``e``) by drawn ones: one uniform per
+        (row, fact) pair, asked in flat (= row-then-fact) order."""
+        st = self.segments[3]
+        dist = self.st_dist.take(e, axis=0)[self.ok.take(e, axis=0)[:, st]]
+        rand = dist >= 0
+        if not rand.any():
+            return
+        pos = starts[rand]
+        uniq, inv = np.unique(pos, return_inverse=True)
+        u = np.asarray(draws.lengths(uniq // n_facts, uniq % n_facts))
+        durs[rand] = lengths(self.encoded, dist[rand], u[inv])
 
 
 def _thresholds(rules: Sequence[GroundRule]) -> np.ndarray:
@@ -259,6 +289,11 @@ class FastEngine:
         for f, t in task.init_timers:
             self.init_facts[f] = True
             self.init_timers[f] = t
+        init_dists = list(dict.fromkeys(d for _, d in task.init_random))
+        self.init_dist = {f: init_dists.index(d) for f, d in task.init_random}
+        self.init_encoded = encode(init_dists)
+        if task.random_durations:
+            check_length_slots(F, opts.max_chaining)
         # Applicability computed by the last step/reset: (facts, done, (B, D) bool). It is
         # served (once) by applicable() only when the batch's facts and done flags equal these.
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -269,6 +304,11 @@ class FastEngine:
         bs = BatchState.empty(n, self.n_facts)
         bs.facts[:] = self.init_facts
         bs.timers[:] = self.init_timers
+        if self.task.init_random and n:
+            facts = np.array([f for f, _ in self.task.init_random], dtype=np.int64)
+            k = np.array([self.init_dist[f] for f in facts.tolist()], dtype=np.int64)
+            u = np.asarray(draws.lengths(np.repeat(np.arange(n), facts.size), np.tile(facts, n)))
+            bs.timers[:, facts] = lengths(self.init_encoded, np.tile(k, n), u).reshape(n, -1)
         if n:
             rows = np.arange(n)
             _, dec = self._chain(bs.facts, bs.timers, rows, draws, n)
@@ -329,6 +369,8 @@ class FastEngine:
             if self.dec_thr.shape[1]:
                 e = e + (u_dec[act_rows, None] >= self.dec_thr[act_dec]).sum(1)
             dels, tdels, sets, starts, durs = self.effects.positions(act_rows * self.n_facts, e)
+            if self.effects.random:
+                self.effects.draw(e, starts, durs, self.n_facts, draws)
             ff[dels] = False
             tf[tdels] = 0.0
             ff[sets] = True
@@ -435,6 +477,8 @@ class FastEngine:
                 else:
                     e = e + (up[:, None] >= self.world_thr[pr]).sum(1)
             dels, tdels, sets, starts, durs = self.effects.positions(pb * F, e)
+            if self.effects.random:
+                self.effects.draw(e, starts, durs, F, draws)
             touched = np.concatenate((dels, sets))
             before_f, before_t = ff[touched], tf[touched]
             # All deletes, then all adds, then all starts; the longest start wins.

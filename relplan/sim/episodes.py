@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from relplan.ground.task import GroundTask
 from relplan.sim.batch import BatchState, Simulator
 from relplan.sim.engine import FastEngine
 from relplan.sim.kernel import STUCK, kernel_for, random_episodes
@@ -48,15 +49,20 @@ class TraceStep:
     removed: list[str]
     reward: float
     time: float  # the time after the decision
+    # activities with a random duration that this step started, with their drawn lengths
+    started: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
-        return {
+        data: dict[str, object] = {
             "decision": self.decision,
             "added": self.added,
             "removed": self.removed,
             "reward": self.reward,
             "time": self.time,
         }
+        if self.started:
+            data["started"] = self.started
+        return data
 
 
 @dataclass
@@ -150,6 +156,8 @@ def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
     weight = np.ones(n)
     traces: list[list[TraceStep]] = [[] for _ in range(n)]
     stuck = np.zeros(n, dtype=bool)
+    random = random_start_facts(task) if trace else np.zeros(0, dtype=np.int64)
+    wait = task.wait_index if task.wait_index is not None else -1
     while not bs.done.all():
         app = sim.applicable(bs)
         # Without WAIT a state may offer no decision at all: the episode ends there.
@@ -163,6 +171,7 @@ def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
         draws = CounterDraws(keys, bs.steps + 1)
         decisions = choose_kth(app, draws.policy(n))
         before = bs.facts.copy() if trace else None
+        timers_before = bs.timers.copy() if trace else None
         rewards = sim.step(bs, decisions, draws)
         ret += np.where(live, weight * rewards, 0.0)
         weight = np.where(live, weight * gamma, weight)
@@ -170,6 +179,9 @@ def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
             for b in live.ravel().nonzero()[0]:
                 added = np.flatnonzero(bs.facts[b] & ~before[b])
                 removed = np.flatnonzero(before[b] & ~bs.facts[b])
+                started = _started(
+                    random, timers_before[b], bs.timers[b], bool(decisions[b] == wait)
+                )
                 traces[b].append(
                     TraceStep(
                         decision=task.decisions[int(decisions[b])].name,
@@ -177,6 +189,7 @@ def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
                         removed=task.fact_names(removed.tolist()),
                         reward=float(rewards[b]),
                         time=float(bs.time[b]),
+                        started={task.facts[f]: t for f, t in started.items()},
                     )
                 )
     return [
@@ -192,6 +205,33 @@ def _batch(sim: Simulator, keys: np.ndarray, trace: bool) -> list[Episode]:
         )
         for b in range(n)
     ]
+
+
+def random_start_facts(task: GroundTask) -> np.ndarray:
+    """The activity facts that some effect (or the start state) starts with a random length."""
+    facts = {f for f, _ in task.init_random} | {
+        f
+        for r in (*task.decisions, *task.world_rules)
+        for e in r.outcomes
+        for f, _ in e.random_starts
+    }
+    return np.array(sorted(facts), dtype=np.int64)
+
+
+def _started(
+    random: np.ndarray, before: np.ndarray, after: np.ndarray, wait: bool
+) -> dict[int, float]:
+    """The random-length activities whose timer this step set: running afterwards, and not
+    what the step left of their timer before (a WAIT takes ``t - w`` with ``w`` the
+    smallest running timer, the engines' operation; a decision takes no time)."""
+    running = before[before > 0]
+    w = float(running.min()) if wait and running.size else 0.0
+    out = {}
+    for f in random.tolist():
+        t = float(after[f])
+        if t > 0 and not (before[f] > 0 and t == float(before[f]) - w):
+            out[f] = t
+    return out
 
 
 def summary(episodes: list[Episode]) -> dict[str, object]:

@@ -24,6 +24,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from itertools import product
 
+from relplan.ground.durations import Distribution, joint_lengths
 from relplan.ground.task import Conjunction, Effect, GroundRule, GroundTask
 from relplan.sim.reference import EPS, IDLE_WAIT, ChainingError, State, Step
 
@@ -71,6 +72,7 @@ class _Outcome:
     add: int
     starts: tuple[tuple[int, float], ...]
     deleted: tuple[int, ...]  # the deleted facts, to drop timers without scanning bits
+    random: tuple[tuple[int, Distribution], ...] = ()  # starts with a discrete random length
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,9 @@ class _Conj:
 
 
 def _compile_effect(e: Effect) -> _Outcome:
-    return _Outcome(to_mask(e.deletes), to_mask(e.adds), tuple(e.starts), tuple(e.deletes))
+    return _Outcome(
+        to_mask(e.deletes), to_mask(e.adds), tuple(e.starts), tuple(e.deletes), e.random_starts
+    )
 
 
 def _compile_rule(r: GroundRule) -> _Rule:
@@ -124,6 +128,49 @@ def _apply(m: int, timers: dict[int, float], effects: Sequence[_Outcome]) -> int
     return m
 
 
+def _apply_all(
+    m: int, timers: Timers, effects: Sequence[_Outcome]
+) -> list[tuple[float, int, Timers]]:
+    """:func:`_apply` with the random lengths enumerated: every (probability, facts,
+    timers) the effects can give. An activity's length is the longest of its starts, the
+    discrete ones sharing one uniform (:func:`joint_lengths`); different activities draw
+    independently, so their laws multiply."""
+    t = dict(timers)
+    m2 = _apply(m, t, effects)
+    laws: dict[int, list[Distribution]] = {}
+    fixed: dict[int, float] = {}
+    for e in effects:
+        drawn = dict(e.random)
+        for f, dur in e.starts:
+            if f in drawn:
+                laws.setdefault(f, []).append(drawn[f])
+            else:
+                fixed[f] = max(dur, fixed.get(f, 0.0))
+    if not laws:
+        return [(1.0, m2, tuple(sorted(t.items())))]
+    facts = sorted(laws)
+    per_fact = [joint_lengths(laws[f], fixed.get(f, 0.0)) for f in facts]
+    out = []
+    for combo in product(*per_fact):
+        p = 1.0
+        for f, (q, x) in zip(facts, combo, strict=True):
+            p *= q
+            t[f] = x
+        out.append((p, m2, tuple(sorted(t.items()))))
+    return out
+
+
+class ContinuousDurationError(ValueError):
+    """Exact distributions need finitely many lengths; the task has a continuous one."""
+
+    def __init__(self, families: Sequence[str]):
+        self.families = list(families)
+        super().__init__(
+            f"the task has continuous durations ({', '.join(self.families)}): every draw "
+            "is a different timer, so the states cannot be enumerated"
+        )
+
+
 class OutcomeModel:
     """A task compiled into bitsets, with the exact distributions of decisions and chaining.
 
@@ -132,6 +179,9 @@ class OutcomeModel:
     """
 
     def __init__(self, task: GroundTask):
+        continuous = task.continuous_durations
+        if continuous:
+            raise ContinuousDurationError(continuous)
         self.task = task
         self.decisions = tuple(_compile_rule(d) for d in task.decisions)
         self.wait = tuple(d.is_wait for d in task.decisions)
@@ -239,11 +289,9 @@ class OutcomeModel:
                     q = p
                     for pj, _ in joint:
                         q *= pj
-                    t = dict(timers)
-                    m2 = _apply(m, t, [e for _, e in joint])
-                    t2 = tuple(sorted(t.items()))
-                    target = done if (m2 == m and t2 == timers) else nxt
-                    target[(m2, t2)] = target.get((m2, t2), 0.0) + q
+                    for r, m2, t2 in _apply_all(m, timers, [e for _, e in joint]):
+                        target = done if (m2 == m and t2 == timers) else nxt
+                        target[(m2, t2)] = target.get((m2, t2), 0.0) + q * r
             frontier = nxt
             rounds += 1
         return [(p, m, t) for (m, t), p in done.items()]
@@ -258,9 +306,7 @@ class OutcomeModel:
             return duration, [(1.0, m, tuple(sorted(t.items())))]
         outs = []
         for p, e in self.decisions[decision].outcomes:
-            t = dict(timers)
-            m2 = _apply(m, t, [e])
-            outs.append((p, m2, tuple(sorted(t.items()))))
+            outs.extend((p * q, m2, t2) for q, m2, t2 in _apply_all(m, timers, [e]))
         return 0.0, outs
 
     def _wait(self, m: int, timers: dict[int, float]) -> tuple[int, float]:
@@ -289,8 +335,20 @@ class OutcomeModel:
         return duration, [(p, m2, t2) for (m2, t2), p in merged.items()]
 
     def initial(self) -> list[tuple[float, int, Timers]]:
-        """The distribution of :func:`reference.reset`."""
-        return self.chain(to_mask(self.task.init), tuple(sorted(self.task.init_timers)))
+        """The distribution of :func:`reference.reset` (random start timers enumerated)."""
+        m0 = to_mask(self.task.init)
+        starts = [(1.0, m0, tuple(sorted(self.task.init_timers)))]
+        for f, d in self.task.init_random:
+            starts = [
+                (p * q, m, tuple(sorted({**dict(t), f: x}.items())))
+                for p, m, t in starts
+                for q, x in joint_lengths([d])
+            ]
+        merged: dict[tuple[int, Timers], float] = {}
+        for p, m, t in starts:
+            for q, m2, t2 in self.chain(m, t):
+                merged[(m2, t2)] = merged.get((m2, t2), 0.0) + p * q
+        return [(p, m2, t2) for (m2, t2), p in merged.items()]
 
 
 # One compiled model per live task object, so that repeated calls do not recompile. Tasks

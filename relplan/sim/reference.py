@@ -13,7 +13,7 @@ stochastic decision's outcome) and, per chaining round, one uniform per ground w
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -43,6 +43,11 @@ class Draws(Protocol):
 
     def round(self, n: int) -> Sequence[float]: ...
 
+    def length(self, fact: int) -> float:
+        """The uniform for the length of activity ``fact`` starting in the current phase
+        (asked in increasing fact order, only for random durations)."""
+        ...
+
 
 class RngDraws:
     """Draws from a numpy Generator, consumed in the same order as the fast engine's."""
@@ -55,6 +60,9 @@ class RngDraws:
 
     def round(self, n: int) -> Sequence[float]:
         return self.rng.random(n).tolist()
+
+    def length(self, fact: int) -> float:
+        return float(self.rng.random())
 
 
 @dataclass(frozen=True)
@@ -113,9 +121,26 @@ def choose_outcome(probabilities: Sequence[float], u: float) -> int:
     return len(probabilities) - 1
 
 
-def apply_effects(facts: set[int], timers: dict[int, float], effects: Sequence[Effect]) -> None:
+def random_facts(effects: Sequence[Effect]) -> list[int]:
+    """The activities that ``effects`` start with a random length, in increasing order:
+    one uniform each (shared by every effect that starts it)."""
+    return sorted({f for e in effects for f, _ in e.random_starts})
+
+
+def draw_lengths(effects: Sequence[Effect], draws: Draws) -> dict[int, float]:
+    """The uniforms of the random lengths that ``effects`` need, asked fact by fact."""
+    return {f: draws.length(f) for f in random_facts(effects)}
+
+
+def apply_effects(
+    facts: set[int],
+    timers: dict[int, float],
+    effects: Sequence[Effect],
+    u: Mapping[int, float] | None = None,
+) -> None:
     """Apply effects that happen together: all deletes, then all adds, then all starts
-    (the longest duration wins when two effects start the same activity)."""
+    (the longest duration wins when two effects start the same activity). A random
+    length is its distribution's inverse CDF at the activity's uniform ``u[f]``."""
     for e in effects:
         for f in e.deletes:
             facts.discard(f)
@@ -124,11 +149,24 @@ def apply_effects(facts: set[int], timers: dict[int, float], effects: Sequence[E
         facts.update(e.adds)
     started: dict[int, float] = {}
     for e in effects:
+        drawn = dict(e.random_starts)
         for f, dur in e.starts:
+            if f in drawn:
+                if u is None or f not in u:
+                    raise ValueError(f"no draw given for the random length of fact {f}")
+                dur = drawn[f].length(u[f])
             started[f] = max(dur, started.get(f, 0.0))
     for f, dur in started.items():
         facts.add(f)
         timers[f] = dur
+
+
+def start_timers(task: GroundTask, draws: Draws) -> dict[int, float]:
+    """The start state's timers, random lengths drawn (phase 0 of ``t = 0``)."""
+    timers = dict(task.init_timers)
+    for f, d in task.init_random:
+        timers[f] = d.length(draws.length(f))
+    return timers
 
 
 def wait(task: GroundTask, facts: set[int], timers: dict[int, float]) -> float:
@@ -160,7 +198,7 @@ def chain(task: GroundTask, facts: set[int], timers: dict[int, float], draws: Dr
         u = draws.round(len(rules))
         before = (frozenset(facts), tuple(sorted(timers.items())))
         chosen = [r.outcomes[choose_outcome(r.probabilities, u[r.index])] for r in firing]
-        apply_effects(facts, timers, chosen)
+        apply_effects(facts, timers, chosen, draw_lengths(chosen, draws))
         if (frozenset(facts), tuple(sorted(timers.items()))) == before:
             return
         rounds += 1
@@ -191,7 +229,7 @@ def is_dead_end(task: GroundTask, facts: frozenset[int] | set[int]) -> bool:
 
 def reset(task: GroundTask, draws: Draws) -> State:
     facts = set(task.init)
-    timers = dict(task.init_timers)
+    timers = start_timers(task, draws)
     chain(task, facts, timers, draws)
     return State(frozenset(facts), tuple(sorted(timers.items())))
 
@@ -206,7 +244,8 @@ def step(task: GroundTask, state: State, decision: int, draws: Draws) -> Step:
         duration = wait(task, facts, timers)
     else:
         duration = 0.0
-        apply_effects(facts, timers, [rule.outcomes[choose_outcome(rule.probabilities, u)]])
+        chosen = [rule.outcomes[choose_outcome(rule.probabilities, u)]]
+        apply_effects(facts, timers, chosen, draw_lengths(chosen, draws))
     chain(task, facts, timers, draws)
     new_facts = frozenset(facts)
     success = is_goal(task, new_facts)

@@ -48,13 +48,25 @@ bit (``tests/sim/test_step.py``, ``tests/sim/test_kernel.py``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
+from relplan.ground.durations import DISCRETE, UNIFORM
+from relplan.ground.durations import encode as encode_durations
 from relplan.sim.engine import FastEngine
 from relplan.sim.reference import EPS, IDLE_WAIT
-from relplan.sim.streams import GOLDEN, MIX1, MIX2, SLOT_OUTCOME, SLOT_POLICY, SLOT_ROUND0
+from relplan.sim.streams import (
+    GOLDEN,
+    MIX1,
+    MIX2,
+    PHASE_SHIFT,
+    SLOT_LENGTH0,
+    SLOT_OUTCOME,
+    SLOT_POLICY,
+    SLOT_ROUND0,
+)
 
 try:
     from numba import njit
@@ -130,6 +142,16 @@ class StepTask(NamedTuple):
     timer_fact: np.ndarray  # (T,) the fact of each slot
     init_words: np.ndarray  # (W,) the start facts (before chaining)
     init_timers: np.ndarray  # (T,)
+    # random durations (relplan.ground.durations.encode): the distribution of each start
+    # (-1: its st_dur is the fixed length) and of each start-state timer
+    has_random: bool
+    st_dist: np.ndarray  # (len(st_slot),) int64
+    init_dist: np.ndarray  # (T,) int64
+    dist_family: np.ndarray  # (K,) int64
+    dist_a: np.ndarray  # (K,) float64
+    dist_b: np.ndarray
+    dist_values: np.ndarray  # (V,) float64
+    dist_cum: np.ndarray
 
 
 class Scratch(NamedTuple):
@@ -196,6 +218,7 @@ def step_task(engine: FastEngine) -> StepTask:
     tdel: list[int] = []
     st_slot: list[int] = []
     st_dur: list[float] = []
+    st_dist: list[int] = []
     for e in range(n_eff):
         ok, idx = eff.ok[e], eff.idx[e]
         eff_del[e] = _bits(idx[seg_d][ok[seg_d]], W)
@@ -206,10 +229,20 @@ def step_task(engine: FastEngine) -> StepTask:
         durs = eff.st_dur[e][ok[seg_s]]
         st_slot.extend(slot_of[int(f)] for f in starts)
         st_dur.extend(float(d) for d in durs)
+        st_dist.extend(int(k) for k in eff.st_dist[e][ok[seg_s]])
         st_ptr[e + 1] = len(st_slot)
     tf = np.array(timer_cols, dtype=np.int64)
     term = np.asarray(engine.term_of, dtype=np.int64)
     init_timers = np.asarray(engine.init_timers, dtype=np.float64)[tf] if tf.size else np.zeros(0)
+    # one distribution table for the effects' starts and the start state's timers
+    dists = list(eff.dists)
+    number = {d: k for k, d in enumerate(dists)}
+    init_dist = np.full(len(timer_cols), -1, dtype=np.int64)
+    for f, d in task.init_random:
+        init_dist[slot_of[f]] = number.setdefault(d, len(dists))
+        if len(number) > len(dists):
+            dists.append(d)
+    enc = encode_durations(dists)
     R = len(task.world_rules)
     # triggers: a Terminate fact when the rule has one (true for one step only), else its
     # first positive literal
@@ -282,6 +315,14 @@ def step_task(engine: FastEngine) -> StepTask:
         timer_fact=tf,
         init_words=_bits(np.flatnonzero(engine.init_facts), W),
         init_timers=np.ascontiguousarray(init_timers, dtype=np.float64),
+        has_random=bool(dists),
+        st_dist=np.array(st_dist, dtype=np.int64),
+        init_dist=init_dist,
+        dist_family=enc.family,
+        dist_a=enc.a,
+        dist_b=enc.b,
+        dist_values=enc.values,
+        dist_cum=enc.cum,
     )
 
 
@@ -433,6 +474,38 @@ def _wait(st, words, timers):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _length(st, k, key, t, phase, fact):  # pragma: no cover - compiled
+    """The random length of ``fact`` started in ``phase`` of step ``t`` with distribution
+    ``k``: its inverse CDF at the stream's uniform (relplan.ground.durations, same ops)."""
+    u = draw(key, t, SLOT_LENGTH0 + (phase << PHASE_SHIFT) + fact)
+    fam = st.dist_family[k]
+    if fam == UNIFORM:
+        return st.dist_a[k] + u * (st.dist_b[k] - st.dist_a[k])
+    if fam == DISCRETE:
+        lo = int(st.dist_a[k])
+        hi = int(st.dist_b[k])
+        for j in range(lo, hi - 1):
+            if u < st.dist_cum[j]:
+                return st.dist_values[j]
+        return st.dist_values[hi - 1]
+    return -st.dist_a[k] * math.log1p(-u)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _decision_lengths(st, timers, d, u, key, t):  # pragma: no cover - compiled
+    """Draw the random lengths of the starts of decision ``d``'s outcome (phase 0), over
+    the lengths :func:`_apply_decision` set (their means)."""
+    e = st.dec_eff0[d]
+    if st.dec_thr.shape[1] > 0:
+        e += _outcome(st.dec_thr, d, u)
+    for j in range(st.st_ptr[e], st.st_ptr[e + 1]):
+        k = st.st_dist[j]
+        if k >= 0:
+            s = st.st_slot[j]
+            timers[s] = _length(st, k, key, t, 0, st.timer_fact[s])
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def _apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
     """Decision ``d``'s effect (outcome chosen by ``u``) or WAIT; returns the duration."""
     if st.has_wait and d == 0:
@@ -523,6 +596,8 @@ def _chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
                 for j in range(st.st_ptr[e], st.st_ptr[e + 1]):
                     s = st.st_slot[j]
                     dur = st.st_dur[j]
+                    if st.st_dist[j] >= 0:
+                        dur = _length(st, st.st_dist[j], key, t, rounds + 1, st.timer_fact[s])
                     if dur > timers[s] or np.isnan(dur):  # np.maximum propagates NaN
                         timers[s] = dur
             if not changed:
@@ -554,7 +629,10 @@ def _reward_of(st, words, duration, success, dead):  # pragma: no cover - compil
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
 def _step(st, words, timers, d, key, t, sc):  # pragma: no cover - compiled
     """Take decision ``d`` at step counter ``t`` (= steps + 1): (reward, duration, status)."""
-    duration = _apply_decision(st, words, timers, d, draw(key, t, SLOT_OUTCOME))
+    u = draw(key, t, SLOT_OUTCOME)
+    duration = _apply_decision(st, words, timers, d, u)
+    if st.has_random and not (st.has_wait and d == 0):
+        _decision_lengths(st, timers, d, u, key, t)
     if _chain(st, words, timers, key, t, sc) == CHAINING:
         return 0.0, duration, CHAINING
     ok = is_goal(st, words)
@@ -576,6 +654,8 @@ def _start(st, words, timers, key, sc):  # pragma: no cover - compiled
         words[w] = st.init_words[w]
     for s in range(st.n_timers):
         timers[s] = st.init_timers[s]
+        if st.has_random and st.init_dist[s] >= 0:
+            timers[s] = _length(st, st.init_dist[s], key, 0, 0, st.timer_fact[s])
     return _chain(st, words, timers, key, 0, sc)
 
 
@@ -603,7 +683,8 @@ def wait(st, words, timers):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True, _nrt=False)
 def apply_decision(st, words, timers, d, u):  # pragma: no cover - compiled
-    """Decision ``d``'s effect (outcome chosen by ``u``) or WAIT; returns the duration."""
+    """Decision ``d``'s effect (outcome chosen by ``u``) or WAIT; returns the duration.
+    A random length is left at its mean: :func:`step` draws it (``key``, ``t`` needed)."""
     return _apply_decision(st, words, timers, d, u)
 
 

@@ -13,7 +13,11 @@ chaining of the start state) and the slot says what the draw is for:
 * slot 0: the random policy's choice (the ``k = floor(u * n)``-th of the ``n`` applicable
   decisions, in index order);
 * slot 1: the decision's outcome;
-* slot ``2 + round * R + r``: world rule ``r`` (of ``R``) in chaining round ``round``.
+* slot ``2 + round * R + r``: world rule ``r`` (of ``R``) in chaining round ``round``;
+* slot ``2**31 + phase * 2**20 + f``: the length of activity fact ``f`` when it starts with
+  a random duration, in phase 0 (the decision's effect, or the start state at reset) or
+  ``round + 1`` (chaining round ``round``). Fixed durations draw nothing, so a task
+  without random durations sees exactly the draws it saw before they existed.
 
 So a row's draws do not depend on the batch it runs in, on which other rows are still
 running, or on the order the rows are processed in: the compiled kernel runs rollouts on
@@ -39,6 +43,10 @@ SLOT_POLICY = 0
 SLOT_OUTCOME = 1
 SLOT_ROUND0 = 2
 T_SHIFT = 32  # c = t << 32 | slot
+SLOT_LENGTH0 = 1 << 31  # the lengths' slots: far above any world rule's
+PHASE_SHIFT = 20  # slot = SLOT_LENGTH0 + phase << 20 + fact
+MAX_LENGTH_FACTS = 1 << PHASE_SHIFT
+MAX_LENGTH_PHASES = 1 << (31 - PHASE_SHIFT)
 _MASK64 = (1 << 64) - 1
 _U64 = np.uint64
 
@@ -64,6 +72,22 @@ def uniforms(keys: np.ndarray, c: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore"):
         x = mix64(keys + (c + _U64(1)) * _U64(GOLDEN))
     return (x >> _U64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
+def length_slot(phase: int, facts: np.ndarray | int) -> np.ndarray:
+    """The slots of the lengths of activity ``facts`` started in ``phase`` (uint64)."""
+    return _U64(SLOT_LENGTH0 + (phase << PHASE_SHIFT)) + np.asarray(facts, dtype=_U64)
+
+
+def check_length_slots(n_facts: int, max_chaining: int) -> None:
+    """The length slots of a task with random durations must not overlap: refuse a task
+    too large for them (with what to do) instead of reusing a draw."""
+    if n_facts > MAX_LENGTH_FACTS or max_chaining + 2 > MAX_LENGTH_PHASES:
+        raise ValueError(
+            f"random durations support tasks of up to {MAX_LENGTH_FACTS} facts and "
+            f"max_chaining up to {MAX_LENGTH_PHASES - 2}; this one has {n_facts} facts and "
+            f"max_chaining {max_chaining}: make the instance smaller or the durations fixed"
+        )
 
 
 def stream_keys(base: int, n: int, start: int = 0) -> np.ndarray:
@@ -109,6 +133,12 @@ class CounterDraws:
         self.rounds += 1
         return uniforms(self.keys[:, None], self.base[:, None] | slots[None, :])
 
+    def lengths(self, rows: np.ndarray, facts: np.ndarray) -> np.ndarray:
+        """The uniforms of the lengths of ``facts`` started in rows ``rows`` (pairwise) in
+        the current phase: 0 before the first ``round`` call, k + 1 after the k-th."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return uniforms(self.keys[rows], self.base[rows] | length_slot(self.rounds, facts))
+
     def _check(self, n: int) -> None:
         if n != self.keys.size:
             raise ValueError(f"draws for {self.keys.size} rows asked for {n}")
@@ -133,6 +163,10 @@ class CounterDraw:
         slots = np.arange(n, dtype=_U64) + _U64(SLOT_ROUND0 + self.rounds * n)
         self.rounds += 1
         return uniforms(self.key, _U64(self.base) | slots).tolist()
+
+    def length(self, fact: int) -> float:
+        slot = length_slot(self.rounds, np.array([fact]))
+        return float(uniforms(self.key, _U64(self.base) | slot)[0])
 
 
 def choose_kth(applicable: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ import itertools
 from dataclasses import dataclass
 
 from relplan.ground import GroundTask
+from relplan.ground.durations import Distribution
 from relplan.lang import ast as A
 
 ROOT = "thing"
@@ -32,8 +33,9 @@ class NamedRule:
     name: str
     pre_pos: frozenset[str]
     pre_neg: frozenset[str]
-    # per outcome: (adds, deletes, starts as (fact, duration) pairs)
-    outcomes: tuple[tuple[frozenset[str], frozenset[str], frozenset[tuple[str, float]]], ...]
+    # per outcome: (adds, deletes, starts as (fact, duration) pairs; a random duration is
+    # its Distribution)
+    outcomes: tuple[tuple[frozenset[str], frozenset[str], frozenset[tuple[str, float | Distribution]]], ...]
     probabilities: tuple[float, ...]
 
 
@@ -49,7 +51,7 @@ class Named:
 
     facts: tuple[str, ...]
     init: frozenset[str]
-    init_timers: frozenset[tuple[str, float]]
+    init_timers: frozenset[tuple[str, float | Distribution]]
     decisions: tuple[NamedRule, ...]
     world_rules: tuple[NamedRule, ...]
     goal: NamedConj
@@ -74,7 +76,11 @@ def by_name(task: GroundTask) -> Named:
             names(r.pre_pos),
             names(r.pre_neg),
             tuple(
-                (names(o.adds), names(o.deletes), frozenset((f[i], d) for i, d in o.starts))
+                (
+                    names(o.adds),
+                    names(o.deletes),
+                    frozenset((f[i], dict(o.random_starts).get(i, d)) for i, d in o.starts),
+                )
                 for o in r.outcomes
             ),
             tuple(r.probabilities),
@@ -83,7 +89,9 @@ def by_name(task: GroundTask) -> Named:
     return Named(
         facts=tuple(f),
         init=names(task.init),
-        init_timers=frozenset((f[i], d) for i, d in task.init_timers),
+        init_timers=frozenset(
+            (f[i], dict(task.init_random).get(i, d)) for i, d in task.init_timers
+        ),
         decisions=tuple(rule(r) for r in task.decisions),
         world_rules=tuple(rule(r) for r in task.world_rules),
         goal=conj(task.goal),
@@ -187,7 +195,7 @@ class NaiveGrounder:
             reach.add(self.key(lit, {}))
             if lit.duration is not None:
                 reach.add((True, lit.predicate, lit.args))
-                init_timers.add((text(self.key(lit, {})), float(lit.duration)))
+                init_timers.add((text(self.key(lit, {})), _length(lit.duration)))
         init = frozenset(text(self.key(lit, {})) for lit in d.start if not self.is_static(lit))
         changed = True
         while changed:
@@ -241,7 +249,7 @@ class NaiveGrounder:
                                 ):
                                     deletes.add(text(f))
                     elif lit.duration is not None:
-                        starts[text(k)] = float(lit.duration)
+                        starts[text(k)] = _length(lit.duration)
                     else:
                         adds.add(text(k))
                 outcomes.append(
@@ -328,3 +336,8 @@ class NaiveGrounder:
 
 def naive_ground(domain: A.Domain) -> Named:
     return NaiveGrounder(domain).ground()
+
+
+def _length(d: float | A.Duration) -> float | Distribution:
+    """A fixed length, or a random one's distribution (compared as a whole)."""
+    return Distribution.of(d) if isinstance(d, A.Duration) else float(d)

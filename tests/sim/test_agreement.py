@@ -38,6 +38,9 @@ class Replay:
     def round(self, n: int, rules: int) -> np.ndarray:
         return self._next("round", (n, rules))
 
+    def lengths(self, rows: np.ndarray, facts: np.ndarray) -> np.ndarray:
+        return self._next("lengths", (len(rows),))
+
     def finish(self) -> None:
         assert self.i == len(self.log), "the reference used fewer draws than the engine"
 
