@@ -92,9 +92,10 @@ def main() -> int:
         old_ = [r[key]["per_cpu_s"] for r in runs["old"]]
         same = {r[key]["decisions"] for r in runs["new"] + runs["old"]}
         ratio = statistics.median(n / o for n, o in zip(new, old_, strict=True))
+        med_new, med_old = statistics.median(new), statistics.median(old_)
         print(
-            f"  {key:<32} new {statistics.median(new):>12,.0f}  old {statistics.median(old_):>12,.0f}"
-            f" decisions/CPU s   new/old {ratio:.3f}   same episodes: {len(same) == 1}"
+            f"  {key:<32} new {med_new:>12,.0f}  old {med_old:>12,.0f} decisions/CPU s"
+            f"   new/old {ratio:.3f}   same episodes: {len(same) == 1}"
         )
         report["rows"][key] = {"new": new, "old": old_, "ratio": ratio, "same": len(same) == 1}
     if args.json:

@@ -114,6 +114,16 @@ class GroundTask:
     # start-state activities with a random length (``init_timers`` holds their means)
     init_random: tuple[tuple[int, Distribution], ...] = ()
 
+    def distributions(self) -> set[Distribution]:
+        """Every distribution a start of the task draws its length from."""
+        found = {
+            d
+            for r in (*self.decisions, *self.world_rules)
+            for e in r.outcomes
+            for _, d in e.random_starts
+        }
+        return found | {d for _, d in self.init_random}
+
     @property
     def random_durations(self) -> bool:
         """Whether some activity has a random length."""
@@ -124,14 +134,7 @@ class GroundTask:
     @property
     def continuous_durations(self) -> list[str]:
         """The continuous distributions of the task, as written (for error messages)."""
-        found = {
-            str(d)
-            for r in (*self.decisions, *self.world_rules)
-            for e in r.outcomes
-            for _, d in e.random_starts
-            if not d.discrete
-        } | {str(d) for _, d in self.init_random if not d.discrete}
-        return sorted(found)
+        return sorted(str(d) for d in self.distributions() if not d.discrete)
 
     @property
     def n_facts(self) -> int:

@@ -53,6 +53,9 @@ class UCTOptions(RolloutOptions):
     exploration: float = 1.0
     wave: int | None = None  # simulations per batch; None: round(sqrt(rollouts))
     reuse: bool = True
+    # chance nodes key their children by timers rounded up to this grid (0: exact timers;
+    # None: default_timer_grid(task), exact unless the task has continuous durations)
+    timer_grid: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -62,16 +65,31 @@ class UCTOptions(RolloutOptions):
             raise ValueError(f"wave must be at least 1 (got {self.wave})")
         if self.exploration < 0:
             raise ValueError(f"exploration must not be negative (got {self.exploration})")
+        if self.timer_grid is not None and not self.timer_grid >= 0:
+            raise ValueError(f"timer_grid must not be negative (got {self.timer_grid})")
         if self.rollout_horizon is not None:
             raise ValueError("uct searches within the episode's horizon: rollout_horizon is for mc")
         if self.thesis_terminal:
             raise ValueError("thesis_terminal is an mc option (the thesis's truncated rollouts)")
 
 
-def state_key(bs: BatchState, b: int) -> bytes:
-    """Identifies row ``b``'s state among the outcomes of one (state, action) pair."""
-    # timers are rounded so that float noise in remaining durations does not split outcomes
+def state_key(bs: BatchState, b: int, grid: float | None = None) -> bytes:
+    """Identifies row ``b``'s state among the outcomes of one (state, action) pair.
+
+    Timers are rounded so that float noise in remaining durations does not split outcomes;
+    with a ``grid`` they are rounded up to it, so that continuous durations (a new timer
+    with every draw) give a chance node a bounded number of children: the states in one
+    cell share a node, whose statistics then average over the cell."""
+    if grid is not None:
+        return bs.facts[b].tobytes() + np.ceil(bs.timers[b] / grid).astype(np.int64).tobytes()
     return bs.facts[b].tobytes() + np.round(bs.timers[b], 9).tobytes()
+
+
+def default_timer_grid(task: GroundTask) -> float | None:
+    """A quarter of the smallest mean among the task's continuous durations (None when it
+    has none: exact timers, so fixed and discrete durations search as before)."""
+    means = [d.mean for d in task.distributions() if not d.discrete]
+    return min(means) / 4 if means else None
 
 
 @dataclass(eq=False)
@@ -138,6 +156,8 @@ class UCTPlanner:
         self.root: Node | None = None
         self.lo, self.hi = math.inf, -math.inf  # range of returns seen (UCB1's scale)
         self.reused = 0
+        grid = self.options.timer_grid
+        self.grid = default_timer_grid(task) if grid is None else (grid or None)
 
     def reset(self) -> None:
         self.root = None
@@ -179,7 +199,7 @@ class UCTPlanner:
         """The kept subtree for the state the real episode reached, if the search saw it."""
         if self.root is None:
             return None
-        key = state_key(row, 0)
+        key = state_key(row, 0, self.grid)
         for outcomes in self.root.children.values():
             hit = outcomes.get(key)
             if hit is not None and int(hit[0].row.steps[0]) == int(row.steps[0]):
@@ -229,7 +249,7 @@ class UCTPlanner:
             for j, i in enumerate(active):
                 node, a, r = at[i], int(actions[j]), float(rewards[j])
                 paths[i].append((node, a, r))
-                key = state_key(rows, j)
+                key = state_key(rows, j, self.grid)
                 hit = node.children.setdefault(a, {}).get(key)
                 if hit is None:
                     fresh.setdefault((id(node), a, key), (node, []))[1].append(j)

@@ -48,6 +48,14 @@ class THTSPlanner:
     ):
         self.task = task
         self.options = opts = options or THTSOptions()
+        if task.random_durations:
+            # its compiled step (relplan/sim/kernel_pcg.py) sets every timer to the fixed
+            # length it was built with, which for a random duration is only its mean
+            raise ValueError(
+                "thts does not draw random durations yet: its compiled search would run "
+                f"every activity of `{task.name}` at its mean length; plan with "
+                "--planner uct or --planner mc, which draw them"
+            )
         if engine not in ("auto", "numba"):
             raise ValueError(
                 f"thts runs its own compiled search on the engine's tables: engine {engine!r} "

@@ -1,0 +1,77 @@
+"""The sampling planners on random durations: mc and uct plan with drawn lengths, uct's
+chance nodes stay bounded on continuous ones, thts refuses them with a clear error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from testsupport import DOMAINS, StrictRunner
+
+from relplan.cli import app
+from relplan.ground import ground
+from relplan.lang import load_text
+from relplan.plan.episode import run_episode
+from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.plan.uct import UCTOptions, UCTPlanner, default_timer_grid
+
+COURIER = DOMAINS / "courier-deadline.rules"
+
+
+def _courier(highway: str | None = None):
+    text = COURIER.read_text()
+    if highway is not None:
+        text = text.replace("discrete(1.0 9.0 p=[.8 .2])", highway)
+    return ground(load_text(text, "courier.rules").domain)
+
+
+@pytest.mark.parametrize("planner", ["mc", "uct"])
+def test_planners_take_the_back_road(planner: str) -> None:
+    """The exact optimum (94, tests/plan/test_exact_durations.py): the highway's mean is
+    shorter but its spread misses the deadline; a planner that used the mean would drive it."""
+    task = _courier()
+    if planner == "mc":
+        p = MCPlanner(task, MCOptions(rollouts=100, backup="mean"), engine="fast")
+    else:
+        p = UCTPlanner(task, UCTOptions(rollouts=100), engine="fast")
+    returns = [run_episode(task, p, 0, e, engine="fast").return_ for e in range(5)]
+    assert returns == [94.0] * 5
+
+
+def test_uct_grid_bounds_the_children_of_a_continuous_chance_node() -> None:
+    """Exact keys: one child per simulation through the highway (every draw a new timer);
+    the default grid (a quarter of the mean 2.6) puts them into far fewer cells."""
+    task = _courier("exponential(2.6)")
+    assert default_timer_grid(task) == pytest.approx(0.65)
+    assert default_timer_grid(_courier()) is None  # discrete: exact keys, as before
+    highway = task.decision_index("take_highway V")
+    counts = {}
+    for grid in (0.0, None):
+        p = UCTPlanner(task, UCTOptions(rollouts=200, timer_grid=grid), engine="fast")
+        p.plan(p.sim.reset(1, np.random.default_rng(0)), np.random.default_rng(1))
+        assert p.root is not None
+        counts[grid] = (len(p.root.children[highway]), int(p.root.n[highway]))
+    children, visits = counts[0.0]
+    assert children == visits > 10
+    children, visits = counts[None]
+    assert children <= visits // 3
+
+
+def test_uct_rejects_a_negative_grid() -> None:
+    with pytest.raises(ValueError, match="timer_grid must not be negative"):
+        UCTOptions(timer_grid=-1.0)
+
+
+def test_thts_refuses_random_durations_with_what_to_do() -> None:
+    from relplan.plan.thts import THTSPlanner
+
+    with pytest.raises(ValueError, match="--planner uct or --planner mc"):
+        THTSPlanner(_courier())
+
+
+def test_run_with_thts_on_random_durations_is_a_clear_cli_error() -> None:
+    result = StrictRunner().invoke(
+        app, ["run", str(COURIER), "--planner", "thts", "--episodes", "1"]
+    )
+    assert result.exit_code == 1
+    assert "thts does not draw random durations yet" in result.output
+    assert "--planner uct" in result.output
