@@ -1,5 +1,5 @@
-"""Plant each of issue 11's named bugs, one at a time, in a temporary copy of this checkout
-and report which tests fail (docs/testing.md records the result):
+"""Plant each of issue 11's named bugs (and issue 15's), one at a time, in a temporary copy
+of this checkout and report which tests fail (docs/testing.md records the result):
 
     python benchmarks/planted.py            # every bug
     python benchmarks/planted.py grounder   # some
@@ -93,6 +93,39 @@ BUGS = {
             "        print_diagnostics(result)\n        raise typer.Exit(1)\n",
             '        print_diagnostics(result)\n        raise RuntimeError("planted")\n',
             ("tests/cli/test_errors.py",),
+        ),
+        # issue 15: random durations
+        Bug(
+            "duration-uniform",
+            "the numpy engine's uniform lengths skewed, u -> u * u",
+            "relplan/ground/durations.py",
+            "out[uni] = a[uni] + u[uni] * (b[uni] - a[uni])",
+            "out[uni] = a[uni] + u[uni] * u[uni] * (b[uni] - a[uni])",
+            ("tests/sim/test_durations.py", "tests/cli/test_simulate_durations.py"),
+        ),
+        Bug(
+            "duration-draw",
+            "the numpy engine draws a length from the next fact's slot",
+            "relplan/sim/engine.py",
+            "u = np.asarray(draws.lengths(uniq // n_facts, uniq % n_facts))",
+            "u = np.asarray(draws.lengths(uniq // n_facts, uniq % n_facts + 1))",
+            ("tests/sim/test_durations.py",),
+        ),
+        Bug(
+            "duration-solver",
+            "the exact solver keeps a discrete duration at its mean",
+            "relplan/sim/outcomes.py",
+            "    if not laws:\n",
+            "    if True:\n",
+            ("tests/plan/test_exact_durations.py",),
+        ),
+        Bug(
+            "duration-support",
+            "the checker misses an empty discrete support",
+            "relplan/lang/check.py",
+            "        if not d.args:\n",
+            "        if False:\n",
+            ("tests/lang/test_durations.py",),
         ),
     )
 }

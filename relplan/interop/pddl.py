@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from itertools import product
 from typing import Literal as Lit
 
+from relplan.ground.durations import Distribution
 from relplan.lang import ast as A
 from relplan.lang.check import TypeTable, option_value
 
@@ -481,11 +482,25 @@ class _Exporter:
                         start_eff,
                         origin,
                         cost=1,
-                        duration=float(start.duration),
+                        duration=self.length(start),
                         end_pre=end_pre,
                         end_eff=end_eff,
                     )
                 )
+
+    def length(self, start: A.Literal) -> float:
+        """The PDDL duration of a start: its fixed length, or a random one's expected
+        length (PDDL 2.1 durations are numbers; the export says so in its notes)."""
+        if not isinstance(start.duration, A.Duration):
+            return float(start.duration or 0.0)
+        mean = Distribution.of(start.duration).mean
+        note = (
+            f"random durations are exported at their expected length: {start} as "
+            f"(= ?duration {A.format_number(mean)})"
+        )
+        if note not in self.notes:
+            self.notes.append(note)
+        return mean
 
     def settle_actions(self) -> None:
         """World rules as a forced phase after each decision (and at the start)."""

@@ -328,11 +328,15 @@ class OutcomeModel:
     ) -> tuple[float, list[tuple[float, int, Timers]]]:
         """The decision's duration and the merged distribution of resulting (facts, timers)."""
         duration, outs = self.after_decision(m, timers, decision)
+        return duration, self._chained(outs)
+
+    def _chained(self, outs: list[tuple[float, int, Timers]]) -> list[tuple[float, int, Timers]]:
+        """Chain each of the weighted states ``outs`` and merge equal results."""
         merged: dict[tuple[int, Timers], float] = {}
         for p, m1, t1 in outs:
             for q, m2, t2 in self.chain(m1, t1):
                 merged[(m2, t2)] = merged.get((m2, t2), 0.0) + p * q
-        return duration, [(p, m2, t2) for (m2, t2), p in merged.items()]
+        return [(p, m2, t2) for (m2, t2), p in merged.items()]
 
     def initial(self) -> list[tuple[float, int, Timers]]:
         """The distribution of :func:`reference.reset` (random start timers enumerated)."""
@@ -344,11 +348,7 @@ class OutcomeModel:
                 for p, m, t in starts
                 for q, x in joint_lengths([d])
             ]
-        merged: dict[tuple[int, Timers], float] = {}
-        for p, m, t in starts:
-            for q, m2, t2 in self.chain(m, t):
-                merged[(m2, t2)] = merged.get((m2, t2), 0.0) + p * q
-        return [(p, m2, t2) for (m2, t2), p in merged.items()]
+        return self._chained(starts)
 
 
 # One compiled model per live task object, so that repeated calls do not recompile. Tasks

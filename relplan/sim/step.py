@@ -473,7 +473,9 @@ def _wait(st, words, timers):  # pragma: no cover - compiled
     return w
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
+# Not inlined: the fixed-duration hot loops then carry only a flag test (measured by
+# benchmarks/bench_durations.py against the commit before random durations).
+@njit(cache=True, nogil=True, _nrt=False)
 def _length(st, k, key, t, phase, fact):  # pragma: no cover - compiled
     """The random length of ``fact`` started in ``phase`` of step ``t`` with distribution
     ``k``: its inverse CDF at the stream's uniform (relplan.ground.durations, same ops)."""
@@ -491,7 +493,7 @@ def _length(st, k, key, t, phase, fact):  # pragma: no cover - compiled
     return -st.dist_a[k] * math.log1p(-u)
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
+@njit(cache=True, nogil=True, _nrt=False)
 def _decision_lengths(st, timers, d, u, key, t):  # pragma: no cover - compiled
     """Draw the random lengths of the starts of decision ``d``'s outcome (phase 0), over
     the lengths :func:`_apply_decision` set (their means)."""
@@ -596,7 +598,7 @@ def _chain(st, words, timers, key, t, sc):  # pragma: no cover - compiled
                 for j in range(st.st_ptr[e], st.st_ptr[e + 1]):
                     s = st.st_slot[j]
                     dur = st.st_dur[j]
-                    if st.st_dist[j] >= 0:
+                    if st.has_random and st.st_dist[j] >= 0:
                         dur = _length(st, st.st_dist[j], key, t, rounds + 1, st.timer_fact[s])
                     if dur > timers[s] or np.isnan(dur):  # np.maximum propagates NaN
                         timers[s] = dur

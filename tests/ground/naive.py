@@ -28,6 +28,9 @@ def text(key: Key) -> str:
     return "(" + " ".join((*(("Terminate",) if term else ()), pred, *args)) + ")"
 
 
+Start = tuple[str, float | Distribution]  # (activity fact, its length or distribution)
+
+
 @dataclass(frozen=True)
 class NamedRule:
     name: str
@@ -35,7 +38,7 @@ class NamedRule:
     pre_neg: frozenset[str]
     # per outcome: (adds, deletes, starts as (fact, duration) pairs; a random duration is
     # its Distribution)
-    outcomes: tuple[tuple[frozenset[str], frozenset[str], frozenset[tuple[str, float | Distribution]]], ...]
+    outcomes: tuple[tuple[frozenset[str], frozenset[str], frozenset[Start]], ...]
     probabilities: tuple[float, ...]
 
 

@@ -134,6 +134,16 @@ def test_activities_become_durative_actions() -> None:
         export_pddl(parse_file(ROOT / "domains" / "toolbox.rules"), "strips")
 
 
+def test_a_random_duration_is_exported_at_its_expected_length() -> None:
+    """grasping takes 1, 2 or 3 units (equal odds): PDDL 2.1 gets its mean 2, and a note."""
+    e = export_pddl(parse_file(ROOT / "domains" / "toolbox-durations.rules"))
+    grasp = e.domain[e.domain.index("(:durative-action activate_grasping__e1") :]
+    assert grasp.index("(= ?duration 2)") < grasp.index("(:durative-action", 10)
+    assert any("expected length" in n and "discrete(1.0 2.0 3.0)" in n for n in e.notes)
+    fixed = export_pddl(parse_file(ROOT / "domains" / "toolbox.rules"))
+    assert not any("expected length" in n for n in fixed.notes)
+
+
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_durative_exports_parse_with_unified_planning(tmp_path: Path) -> None:
     up_io = pytest.importorskip("unified_planning.io", reason="unified-planning is not installed")

@@ -4,13 +4,15 @@ every family, two rules starting one activity and a random start timer."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-from testsupport import DOMAINS, load_task
+from testsupport import DOMAINS, StrictRunner, load_task
 
+from relplan.cli import app
 from relplan.ground.durations import Distribution, encode, lengths
 from relplan.sim import reference as R
 from relplan.sim.batch import RecordingDraws, ReferenceBatch, RngBatchDraws
@@ -135,3 +137,21 @@ def test_two_rules_starting_one_activity_share_the_draw_and_the_longest_wins() -
         assert s.timer_dict()[fb] == (4.0 if u >= 0.5 else 2.0 + u)
         seen += 1
     assert seen == 200
+
+
+# `relplan simulate FILE -n 200 --seed 7 --engine fast --format json` on the commit before
+# random durations (1f109fe), sha256 of its output: fixed-duration tasks must give exactly
+# the same episodes (the lengths' slots are new, and a fixed duration draws nothing).
+BEFORE = {
+    "toolbox.rules": "94a49a6f735bff0d6ce96e6aa000fd2ff7f02ebf65fe5854a92dc024a457a1e9",
+    "delivery.rules": "d5a66bec64d7266c7c5fda3a2e38dce425504ca8203fd2bcdbfbb953b4e40fda",
+    "elevator.rules": "841b52ca3fa9d73862b3247d0aa76b6655f86d179b7def13a3ed939a7d593032",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BEFORE))
+def test_fixed_duration_episodes_are_those_of_the_commit_before(name: str) -> None:
+    args = ["simulate", str(DOMAINS / name), "-n", "200", "--seed", "7", "--engine", "fast"]
+    result = StrictRunner().invoke(app, [*args, "--format", "json"])
+    assert result.exit_code == 0, result.output
+    assert hashlib.sha256(result.stdout.encode()).hexdigest() == BEFORE[name]
