@@ -66,6 +66,7 @@ TARGETS = {
                 "Grounder._effect",
                 "Grounder.goal",
                 "Grounder.conditions",
+                "Grounder.ground",
             ),
         ),
         Target(
