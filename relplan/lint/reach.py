@@ -1,4 +1,4 @@
-"""Lints on the grounded task (relaxed reachability): RP402, RP403, RP404.
+"""Lints on the grounded task (relaxed reachability): RP402, RP403, RP404, RP408.
 
 The grounder keeps only the facts and rule instances reachable from the start state
 when deletes are ignored, so a rule with no ground instance can never fire and a goal
@@ -184,6 +184,51 @@ class _Reach:
                 "leads to it",
             )
 
+    def ill_typed_adds(self) -> Iterator[Diagnostic]:
+        """RP408: an effect that adds a fact with an object outside its predicate's
+        declared argument type. The checker's RP106 asks only that a variable's type can
+        meet the argument's (a `thing` variable in `(p X)` for `p: agent` can). That is
+        right for a precondition, whose instances are narrowed to the agents, but lets an
+        effect add `(p Box)` for an item Box: no positive precondition ever matches it
+        (they are narrowed too), yet a negated one sees it, and so does a learned
+        heuristic's state. Valid, so a warning: the grounded instances show which facts."""
+        members = {t: set(objs) for t, objs in self.g.objects_of.items()}
+        type_of = {o.name: o.type for o in self.d.objects}
+        rules = {_rule_key(r): r for r in (*self.d.decision_rules, *self.d.world_rules)}
+        seen: set[tuple[int, int, int]] = set()
+        for inst in (*self.task.decisions, *self.task.world_rules):
+            rule = rules.get(inst.rule)
+            if rule is None:
+                continue  # WAIT
+            sub = dict(zip((v.name for v in rule.variables), inst.args, strict=True))
+            for oi, out in enumerate(rule.outcomes):
+                for li, lit in enumerate(out.literals):
+                    decl = self.g.preds.get(lit.predicate)
+                    if lit.negated or decl is None or (id(rule), oi, li) in seen:
+                        continue
+                    args = tuple(sub.get(a, a) for a in lit.args)
+                    wrong = [
+                        (a, obj, t)
+                        for a, obj, t in zip(lit.args, args, decl.arg_types, strict=False)
+                        if obj not in members.get(t, ())
+                    ]
+                    if not wrong:
+                        continue
+                    seen.add((id(rule), oi, li))
+                    var, obj, typ = wrong[0]
+                    fact = fact_text(lit.predicate, args, lit.terminate)
+                    yield warning(
+                        "RP408",
+                        f"{_owner(rule)} adds {fact} (instance `{inst.name}`), but "
+                        f"`{lit.predicate}` takes `{typ}` there and `{obj}` is "
+                        f"`{type_of.get(obj, A.ROOT_TYPE)}`: a fact outside the declared "
+                        "types, which no positive precondition matches (a negated one does)",
+                        lit.span,
+                        f"give `{var}` the type `{typ}`, or a precondition that narrows it"
+                        if var != obj
+                        else f"use an object of type `{typ}` here",
+                    )
+
 
 def reach_lints(domain: A.Domain) -> list[Diagnostic]:
     if not domain.start and not domain.goal:
@@ -194,4 +239,9 @@ def reach_lints(domain: A.Domain) -> list[Diagnostic]:
     except GroundingError:
         return []  # too large to lint quickly; `relplan ground` reports RP301 itself
     r = _Reach(domain, grounder, task)
-    return [*r.unended_activities(), *r.never_fire(), *r.unreachable_goal()]
+    return [
+        *r.unended_activities(),
+        *r.never_fire(),
+        *r.unreachable_goal(),
+        *r.ill_typed_adds(),
+    ]

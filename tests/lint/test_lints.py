@@ -8,54 +8,17 @@ import time
 from pathlib import Path
 
 import pytest
+from testsupport import KIT, edit_kit, marked
 from typer.testing import CliRunner
 
 from relplan.cli import app
 from relplan.lint import lint_file, lint_text
 
 ROOT = Path(__file__).resolve().parents[2]
-LINT_CODES = ("RP401", "RP402", "RP403", "RP404", "RP405", "RP406", "RP407")
+LINT_CODES = ("RP401", "RP402", "RP403", "RP404", "RP405", "RP406", "RP407", "RP408")
 
-BASE = """\
-domain kit
-types { agent, tool }
-objects {
-  A, B : agent
-  T : tool
-}
-predicates {
-  (free agent)
-  (has agent tool)
-}
-activities { (taking agent tool) }
-options { wait = on }
-rewards { goal = 10 }
-DecisionRule take {
-  X: agent, Y: tool
-  { (free X) (has X Y)! (taking X Y)! }
-  { (taking X Y)=1.0 (free X)! }
-}
-Rule {
-  X: agent, Y: tool
-  { (Terminate taking X Y) }
-  { (Terminate taking X Y)! (taking X Y)! (has X Y) (free X) }
-}
-start { (free A) (free B) }
-goal { (has A T) }
-"""
-
-
-def _edit(*pairs: tuple[str, str]) -> str:
-    text = BASE
-    for old, new in pairs:
-        assert text.count(old) == 1, old
-        text = text.replace(old, new)
-    return text
-
-
-def _marked_line(text: str) -> tuple[str, int]:
-    at = text.index("@@")
-    return text.replace("@@", "", 1), text.count("\n", 0, at) + 1
+BASE = KIT
+_edit = edit_kit
 
 
 CASES = {
@@ -113,6 +76,14 @@ CASES = {
             "@@  { (free X) (has X Y) (taking X Y)! (Terminate taking X Y)! }\n  p=[0.5 0.5]",
         )
     ),
+    # An untyped variable narrowed to tools by (has X Y) is added as a `free` agent.
+    "RP408": _edit(
+        (
+            "Rule {",
+            "DecisionRule drop {\n  X: agent, Y\n  { (has X Y) }\n"
+            "@@  { (has X Y)! (free Y) }\n}\nRule {",
+        )
+    ),
 }
 
 
@@ -123,7 +94,7 @@ def test_the_base_domain_is_clean() -> None:
 
 @pytest.mark.parametrize("code", LINT_CODES)
 def test_each_lint_fires_on_a_minimal_example(code: str) -> None:
-    text, line = _marked_line(CASES[code])
+    text, line, _ = marked(CASES[code])
     result = lint_text(text, "kit.rules")
     assert result.ok, [d.headline() for d in result.errors]
     hits = [d for d in result.diagnostics if d.code == code]
@@ -158,6 +129,31 @@ def test_rp403_on_a_chain_that_never_starts() -> None:
 def test_rp401_is_silent_with_a_wildcard_delete() -> None:
     text = _edit(("{ (Terminate taking X Y)! (taking", "{ (Terminate taking X ANY)! (taking"))
     assert [d.code for d in lint_text(text).diagnostics] == []
+
+
+def test_rp408_names_an_ill_typed_fact_and_not_a_narrowed_one() -> None:
+    """RP106 lets a variable whose type can meet the argument's through (`Y` untyped, or
+    `Y: thing`, in `(free Y)`): right in a precondition, but an effect then adds facts
+    of objects the predicate does not take."""
+    text = CASES["RP408"].replace("@@", "")
+    for variant in (text, text.replace("  X: agent, Y\n", "  X: agent, Y: thing\n")):
+        (d,) = [d for d in lint_text(variant).diagnostics if d.code == "RP408"]
+        assert d.message == (
+            "decision rule `drop` adds (free T) (instance `drop A T`), but `free` takes "
+            "`agent` there and `T` is `tool`: a fact outside the declared types, which no "
+            "positive precondition matches (a negated one does)"
+        )
+        assert d.hint == "give `Y` the type `agent`, or a precondition that narrows it"
+        assert (d.span.line, d.span.column) == (22, 16)  # the literal (free Y)
+    # Y narrowed to agents by (free Y): every fact added is well typed
+    lend = _edit(
+        (
+            "Rule {",
+            "DecisionRule lend {\n  X: agent, Y\n  { (free X) (free Y) }\n"
+            "  { (free X)! (has Y T) }\n}\nRule {",
+        )
+    )
+    assert [d.code for d in lint_text(lend).diagnostics] == []
 
 
 def test_lints_stay_out_of_a_file_with_errors() -> None:
