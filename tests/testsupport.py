@@ -11,9 +11,12 @@ from typer.testing import CliRunner
 
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask, ground
 from relplan.lang import load_file, load_text
+from relplan.lang.ast import Domain
+from relplan.lang.load import LoadResult
 
 ROOT = Path(__file__).resolve().parents[1]
 DOMAINS = ROOT / "domains"
+TOOLBOX = str(DOMAINS / "toolbox.rules")  # as a command-line argument
 
 
 def whole_tasks() -> list[Path]:
@@ -23,18 +26,26 @@ def whole_tasks() -> list[Path]:
     )
 
 
+def valid(result: LoadResult) -> Domain:
+    """The domain of a load that must succeed; else the test fails listing the errors."""
+    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
+    assert result.domain is not None
+    return result.domain
+
+
 def load_task(
     path: Path, text: str | None = None, max_groundings: int = DEFAULT_MAX_GROUNDINGS
 ) -> GroundTask:
     """Ground the file at ``path`` (or ``text``, reported under that name); it must be valid."""
     result = load_file(path) if text is None else load_text(text, name=str(path))
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    assert result.domain is not None
-    return ground(result.domain, max_groundings)
+    return ground(valid(result), max_groundings)
 
 
-def task_from_text(text: str) -> GroundTask:
-    return load_task(Path("<string>"), text, 10**6)
+def task_from_text(
+    text: str, name: str = "<string>", max_groundings: int = DEFAULT_MAX_GROUNDINGS
+) -> GroundTask:
+    """Ground a valid domain given as text (``name`` is the file name its diagnostics give)."""
+    return load_task(Path(name), text, max_groundings)
 
 
 @functools.cache
@@ -49,6 +60,21 @@ class StrictRunner(CliRunner):
 
     def invoke(self, *args, catch_exceptions: bool = False, **kwargs):  # type: ignore[override]
         return super().invoke(*args, catch_exceptions=catch_exceptions, **kwargs)
+
+
+runner = StrictRunner()  # the CLI tests' runner (it keeps no state between invocations)
+
+
+def experiment_output(tmp_path_factory, name: str, config: str) -> Path:
+    """The output folder of an experiment config (TOML text) run serially without figures,
+    in a fresh temporary folder (for a module-scoped fixture)."""
+    from relplan.experiments import run_experiment
+
+    folder = tmp_path_factory.mktemp(f"{name}-exp")
+    path = folder / f"{name}.toml"
+    path.write_text(config)
+    run_experiment(path, folder / "out", executor="serial", figures=False)
+    return folder / "out"
 
 
 @functools.cache
@@ -71,3 +97,96 @@ def near_optimal_steps(path: Path, episodes: int, z: float = 3.29) -> tuple[int,
     normal approximation)."""
     mean, sd, least = optimal_decisions(path)
     return least, mean + z * sd / math.sqrt(episodes)
+
+
+# -- small domains several test modules share ----------------------------------------------
+
+# The kit domain of docs/diagnostics.md: small and valid. The diagnostic and lint tests edit
+# it into one bad file per code, MARK in the edited text marking where the report points.
+KIT = """\
+domain kit
+types { agent, tool }
+objects {
+  A, B : agent
+  T : tool
+}
+predicates {
+  (free agent)
+  (has agent tool)
+}
+activities { (taking agent tool) }
+options { wait = on }
+rewards { goal = 10 }
+DecisionRule take {
+  X: agent, Y: tool
+  { (free X) (has X Y)! (taking X Y)! }
+  { (taking X Y)=1.0 (free X)! }
+}
+Rule {
+  X: agent, Y: tool
+  { (Terminate taking X Y) }
+  { (Terminate taking X Y)! (taking X Y)! (has X Y) (free X) }
+}
+start { (free A) (free B) }
+goal { (has A T) }
+"""
+MARK = "@@"
+
+
+def edit_kit(*pairs: tuple[str, str]) -> str:
+    """KIT with each ``(old, new)`` replacement made; each ``old`` must occur exactly once."""
+    text = KIT
+    for old, new in pairs:
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    return text
+
+
+def marked(text: str) -> tuple[str, int, int]:
+    """The text without its first MARK, and the mark's 1-based line and column."""
+    at = text.index(MARK)
+    line = text.count("\n", 0, at) + 1
+    col = at - (text.rfind("\n", 0, at) + 1) + 1
+    return text.replace(MARK, "", 1), line, col
+
+
+# World rules that undo each other forever once `start` fires: forward chaining never
+# reaches a fixpoint (a ChainingError in the library, exit 1 with a message in the CLI).
+CHAINING_LOOP = """\
+domain loop
+types { item }
+objects { A : item }
+predicates { (on item) (go item) }
+options { wait = on horizon = 5 }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule start { X: item { (go X)! } { (go X) } }
+Rule { X: item { (go X) (on X)! } { (on X) } }
+Rule { X: item { (go X) (on X) } { (on X)! } }
+start { }
+goal { (on A) (go A)! }
+"""
+
+# A task without a goal literal: the relaxation heuristics have no distance to estimate.
+NO_GOAL = """
+domain nogoal
+types { item }
+objects { A : item }
+predicates { (done item) }
+options { wait = off }
+rewards { goal = 1 step_cost = 1 }
+DecisionRule fix { X: item { (done X)! } { (done X) } }
+start { }
+"""
+
+
+class Optimist:
+    """A state heuristic with V̂ = 100 for every live state (0 for a finished one): the
+    planners' leaf values must follow it."""
+
+    name, kind = "optimist", "state"
+
+    def state_values(self, bs, applicable):
+        return np.where(bs.done, 0.0, 100.0)
+
+    def action_values(self, bs, applicable):
+        raise NotImplementedError

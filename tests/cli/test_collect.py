@@ -7,16 +7,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import TOOLBOX, runner
 
 import relplan.cli.collect as collect_cli
 from relplan.cli import app
 from relplan.learn.collect import CollectStats
 from relplan.learn.dataset import read_dataset
-
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def run(*args: str):

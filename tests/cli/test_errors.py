@@ -17,33 +17,17 @@ import sys
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import CHAINING_LOOP, ROOT, TOOLBOX, runner
 
 from relplan.cli import app
 
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
 RAI = ROOT / "tests" / "interop" / "data"
-runner = StrictRunner()
 
 BROKEN = "domain x\nbogus {\n"
 BROKEN_FIRST = (
     ":2:1: error RP010: expected a new section such as `domain`, `types`, `predicates`, "
     "`DecisionRule`, `Rule`, found `bogus`"
 )
-
-LOOP = """domain loop
-types { item }
-objects { A : item }
-predicates { (on item) (go item) }
-options { wait = on horizon = 5 }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule start { X: item { (go X)! } { (go X) } }
-Rule { X: item { (go X) (on X)! } { (on X) } }
-Rule { X: item { (go X) (on X) } { (on X)! } }
-start { }
-goal { (on A) (go A)! }
-"""
 
 
 def first_line(result) -> str:
@@ -93,7 +77,7 @@ def test_experiment_output_that_is_a_file(tmp_path: Path) -> None:
 
 def test_experiment_task_failing_mid_run(tmp_path: Path) -> None:
     """The domain loads and grounds; the first planning run hits a chaining loop."""
-    (tmp_path / "loop.rules").write_text(LOOP)
+    (tmp_path / "loop.rules").write_text(CHAINING_LOOP)
     config = tmp_path / "loop.toml"
     config.write_text(
         'name = "loopy"\ndomain = "loop.rules"\nseed = 1\n'

@@ -5,13 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from testsupport import StrictRunner
+from testsupport import ROOT, TOOLBOX, runner
 
 from relplan.cli import app
 
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 SMALL = ["--episodes", "1", "--rollouts", "30", "--per-state", "3", "--depth", "3"]
 
 

@@ -11,13 +11,11 @@ import time
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import ROOT, runner
 
 from relplan.cli import app
 
-ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "experiments" / "smoke.toml"
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_smoke_serial_then_resume(tmp_path: Path) -> None:

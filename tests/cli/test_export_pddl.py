@@ -4,12 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from testsupport import StrictRunner
+from testsupport import ROOT, runner
 
 from relplan.cli import app
-
-ROOT = Path(__file__).resolve().parents[2]
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_writes_domain_and_problem(tmp_path: Path) -> None:

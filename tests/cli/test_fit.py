@@ -6,14 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import TOOLBOX, runner
 
 from relplan.cli import app
 from relplan.learn.model import load_model
-
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def invoke(*args: str):

@@ -5,14 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import ROOT, runner
 
 import relplan.lang.format as format_module
 from relplan.cli import app
 from relplan.lang.format import comments_of
-
-ROOT = Path(__file__).resolve().parents[2]
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 UGLY = """\
 # a comment that must survive

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from testsupport import StrictRunner
+from testsupport import runner
 
 from relplan.cli import app
 from relplan.lang.load import load_file
 
 DATA = Path(__file__).resolve().parents[1] / "interop" / "data"
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_writes_a_file_that_validates(tmp_path: Path) -> None:

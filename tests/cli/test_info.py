@@ -7,18 +7,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from testsupport import DOMAINS
-from typer.testing import CliRunner
+from testsupport import TOOLBOX, runner
 
 from relplan import about
 from relplan.cli import app
 from relplan.sim import kernel
 
-TOOLBOX = str(DOMAINS / "toolbox.rules")
-
 
 def invoke(*args: str, **kwargs):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False, **kwargs)
+    return runner.invoke(app, list(args), catch_exceptions=False, **kwargs)
 
 
 def test_info_reports_engine_blas_and_caches(tmp_path: Path) -> None:

@@ -6,13 +6,16 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner, near_optimal_steps
+from testsupport import (
+    CHAINING_LOOP,
+    DOMAINS,
+    NO_GOAL,
+    TOOLBOX,
+    near_optimal_steps,
+    runner,
+)
 
 from relplan.cli import app
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-TOOLBOX = str(DOMAINS / "toolbox.rules")
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def _json(args: list[str]) -> dict:
@@ -113,24 +116,9 @@ def test_missing_domain_file() -> None:
     assert "does not exist" in result.output
 
 
-LOOP = """
-domain loop
-types { item }
-objects { A : item }
-predicates { (on item) (go item) }
-options { wait = on horizon = 5 }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule start { X: item { (go X)! } { (go X) } }
-Rule { X: item { (go X) (on X)! } { (on X) } }
-Rule { X: item { (go X) (on X) } { (on X)! } }
-start { }
-goal { (on A) (go A)! }
-"""
-
-
 def test_chaining_loop_is_a_clear_error(tmp_path: Path) -> None:
     path = tmp_path / "loop.rules"
-    path.write_text(LOOP)
+    path.write_text(CHAINING_LOOP)
     result = runner.invoke(app, ["run", str(path), "--rollouts", "3", "--episodes", "1"])
     assert result.exit_code == 1
     assert "forward chaining did not reach a fixpoint" in result.output
@@ -140,18 +128,6 @@ def test_chaining_loop_is_a_clear_error(tmp_path: Path) -> None:
 def test_explore_runs_random_actions() -> None:
     report = _json([TOOLBOX, "--rollouts", "5", "--episodes", "1", "--explore", "1.0", "--trace"])
     assert all(step["explored"] for step in report["episodes"][0]["trace"])
-
-
-NO_GOAL = """
-domain nogoal
-types { item }
-objects { A : item }
-predicates { (done item) }
-options { wait = off }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule fix { X: item { (done X)! } { (done X) } }
-start { }
-"""
 
 
 def test_relaxed_heuristic_run() -> None:

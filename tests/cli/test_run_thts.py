@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from testsupport import TOOLBOX, runner
 
 from relplan.cli import app
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-TOOLBOX = str(DOMAINS / "toolbox.rules")
-runner = CliRunner()
 
 
 def _run(args: list[str]):

@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import DOMAINS, ROOT, runner
 
 from relplan.cli import app
 
-ROOT = Path(__file__).resolve().parents[2]
-DOMAINS = ROOT / "domains"
 LOOPING = ROOT / "tests" / "sim" / "fixtures" / "looping.rules"
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def simulate(*args: str) -> dict:

@@ -5,12 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from testsupport import StrictRunner
+from testsupport import DOMAINS, runner
 
 from relplan.cli import app
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 
 def test_toolbox_json_acceptance() -> None:

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import pytest
 import typer.main
-from testsupport import DOMAINS, ROOT
-from typer.testing import CliRunner
+from testsupport import DOMAINS, ROOT, runner
 
 from relplan.cli import COMMANDS, app
 
@@ -107,20 +106,20 @@ def test_every_command_module_is_listed() -> None:
 
 @pytest.mark.parametrize("name", list(COMMANDS))
 def test_each_command_prints_its_own_help(name: str) -> None:
-    result = CliRunner().invoke(app, [name, "--help"], catch_exceptions=False)
+    result = runner.invoke(app, [name, "--help"], catch_exceptions=False)
     assert result.exit_code == 0
     assert f"relplan {name}" in result.output and "Usage" in result.output
 
 
 def test_root_help_lists_every_command() -> None:
-    result = CliRunner().invoke(app, ["--help"], catch_exceptions=False, env={"COLUMNS": "120"})
+    result = runner.invoke(app, ["--help"], catch_exceptions=False, env={"COLUMNS": "120"})
     assert result.exit_code == 0
     for name, (_, line) in COMMANDS.items():
         assert name in result.output and line in result.output
 
 
 def test_unknown_command_is_an_error() -> None:
-    result = CliRunner().invoke(app, ["sovle", "x.rules"], catch_exceptions=False)
+    result = runner.invoke(app, ["sovle", "x.rules"], catch_exceptions=False)
     assert result.exit_code == 2
     assert "No such command 'sovle'" in result.output
 

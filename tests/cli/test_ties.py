@@ -6,8 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import DOMAINS, domain_task
-from typer.testing import CliRunner
+from testsupport import DOMAINS, TOOLBOX, domain_task, runner
 
 from relplan.cli import app
 from relplan.learn.dataset import read_dataset
@@ -15,14 +14,13 @@ from relplan.plan.episode import run_episode
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.protocol import TIE_TOLERANCE
 
-TOOLBOX = str(DOMAINS / "toolbox.rules")
 # few rollouts that ignore dead ends: most steps see no rollout reach the goal, so every
 # tried action ties and the rule decides
 FEW = ["--planner", "mc", "--rollouts", "8", "--no-rollout-dead-ends", "--seed", "2"]
 
 
 def invoke(*args: str):
-    return CliRunner().invoke(app, list(args), catch_exceptions=False)
+    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def _first_tied(actions: dict[str, dict]) -> str:

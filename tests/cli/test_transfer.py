@@ -6,14 +6,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from typer.testing import CliRunner
+from testsupport import ROOT, runner
 
 from relplan.cli import app
 from relplan.gen import toolbox_family as tf
 from relplan.learn.dataset import read_dataset
-
-ROOT = Path(__file__).resolve().parents[2]
-runner = CliRunner()
 
 
 def invoke(*args: str):

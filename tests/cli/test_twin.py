@@ -7,15 +7,12 @@ import re
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import TOOLBOX, runner
 
 from relplan.cli import app
 from relplan.learn.dataset import read_dataset
 from relplan.learn.noise import noise_floor
 
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = str(ROOT / "domains" / "toolbox.rules")
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 FLOOR = re.compile(
     r"noise floor of the (test|training) targets: χ ≥ ([0-9.e-]+) \((\d+) (states|state-action "
     r"pairs) with twin estimates\)"

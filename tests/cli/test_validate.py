@@ -6,13 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import StrictRunner
+from testsupport import ROOT, TOOLBOX, runner
 
 from relplan.cli import app
-
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX = ROOT / "domains" / "toolbox.rules"
-runner = StrictRunner()  # exceptions are not caught: a crash fails the test
 
 BAD = """\
 domain d

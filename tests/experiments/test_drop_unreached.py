@@ -8,24 +8,22 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import DOMAINS
+from testsupport import ROOT, TOOLBOX, experiment_output
 
-from relplan.experiments import load_config, run_experiment
+from relplan.experiments import load_config
 from relplan.experiments.config import ConfigError, FitSpec, parse_config
 from relplan.learn.dataset import read_dataset
 from relplan.learn.features import FeatureKind
 from relplan.learn.model import load_model
 from relplan.learn.train import fit_model
 
-ROOT = Path(__file__).resolve().parents[2]
-DOMAIN = str(DOMAINS / "toolbox.rules")
 LAMBDAS = (1e-2, 1.0)
 
 # Few rollouts with a short horizon: many states and actions have no rollout that reached
 # the goal, so there is something to drop, and some that did, so something is left.
 CONFIG = f"""
 name = "drop"
-domain = "{DOMAIN}"
+domain = "{TOOLBOX}"
 seed = 4
 
 [datasets.train]
@@ -63,11 +61,7 @@ def _csv(path: Path) -> list[dict[str, str]]:
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("drop-exp")
-    cfg = d / "drop.toml"
-    cfg.write_text(CONFIG)
-    run_experiment(cfg, d / "out", executor="serial", figures=False)
-    return d / "out"
+    return experiment_output(tmp_path_factory, "drop", CONFIG)
 
 
 def test_the_option_parses_and_is_left_out_of_the_dump_when_false() -> None:

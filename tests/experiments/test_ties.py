@@ -8,22 +8,20 @@ import json
 from pathlib import Path
 
 import pytest
-from testsupport import DOMAINS, load_task
+from testsupport import DOMAINS, TOOLBOX, experiment_output, load_task
 
-from relplan.experiments import library, load_config, run_experiment
+from relplan.experiments import library, load_config
 from relplan.experiments.config import ConfigError, DatasetPart, PlannerSpec, parse_config
 from relplan.learn.dataset import read_dataset
 from relplan.plan.episode import run_episode
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.protocol import TIE_TOLERANCE
 
-DOMAIN = str(DOMAINS / "toolbox.rules")
-
 # Few rollouts on the thesis's toolbox with rollouts that ignore dead ends: most steps have
 # no rollout that reached the goal, so every tried action ties and the rule decides.
 CONFIG = f"""
 name = "ties"
-domain = "{DOMAIN}"
+domain = "{TOOLBOX}"
 seed = 3
 
 [datasets.first]
@@ -53,11 +51,7 @@ rollout_horizon = 30
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("ties-exp")
-    cfg = d / "ties.toml"
-    cfg.write_text(CONFIG)
-    run_experiment(cfg, d / "out", executor="serial", figures=False)
-    return d / "out"
+    return experiment_output(tmp_path_factory, "ties", CONFIG)
 
 
 def test_the_option_parses_and_is_left_out_of_the_dump_at_its_default() -> None:

@@ -6,21 +6,18 @@ import csv
 from pathlib import Path
 
 import pytest
-from testsupport import DOMAINS, domain_task
+from testsupport import DOMAINS, ROOT, TOOLBOX, domain_task, experiment_output
 
-from relplan.experiments import library, load_config, run_experiment
+from relplan.experiments import library, load_config
 from relplan.experiments.config import DatasetPart, parse_config
 from relplan.learn.collect import collect
 from relplan.learn.dataset import DatasetWriter, StateRecord, read_dataset
 from relplan.learn.features import FeatureKind
 from relplan.learn.train import fit_model
 
-ROOT = Path(__file__).resolve().parents[2]
-DOMAIN = str(DOMAINS / "toolbox.rules")
-
 CONFIG = f"""
 name = "twin"
-domain = "{DOMAIN}"
+domain = "{TOOLBOX}"
 seed = 0
 
 [datasets.train]
@@ -70,11 +67,7 @@ def _records(path: Path) -> list[StateRecord]:
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("twin-exp")
-    cfg = d / "twin.toml"
-    cfg.write_text(CONFIG)
-    run_experiment(cfg, d / "out", executor="serial", figures=False)
-    return d / "out"
+    return experiment_output(tmp_path_factory, "twin", CONFIG)
 
 
 def test_the_option_parses_in_a_single_part_and_in_parts(tmp_path: Path) -> None:

@@ -3,29 +3,15 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import pytest
+from testsupport import DOMAINS
+from testsupport import load_task as task_of
+from testsupport import task_from_text as task_from
 
 from relplan.gen.toolbox_family import default_horizon, problem_text, whole_text
-from relplan.ground import GroundingError, GroundTask, ground
-from relplan.lang.load import load_file, load_text
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-
-
-def task_of(path: Path) -> GroundTask:
-    result = load_file(path)
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    return ground(result.domain)
-
-
-def task_from(text: str, max_groundings: int | None = None) -> GroundTask:
-    result = load_text(text)
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    return (
-        ground(result.domain) if max_groundings is None else ground(result.domain, max_groundings)
-    )
+from relplan.ground import GroundingError, ground
+from relplan.lang.load import load_text
 
 
 def test_toolbox_counts() -> None:
@@ -163,5 +149,5 @@ def test_too_many_groundings_is_rp301_naming_rule_and_domains() -> None:
     assert "--max-groundings" in d.hint
     # The estimate is checked before anything is enumerated, and the limit is adjustable.
     with pytest.raises(GroundingError):
-        ground(load_text(big_domain(4)).domain, max_groundings=4**6 - 1)
-    assert ground(load_text(big_domain(4)).domain, max_groundings=4**6).n_decisions == 1
+        task_from(big_domain(4), max_groundings=4**6 - 1)
+    assert task_from(big_domain(4), max_groundings=4**6).n_decisions == 1

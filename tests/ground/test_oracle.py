@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ground.naive import Named, by_name, naive_ground
-from testsupport import whole_tasks
+from testsupport import valid, whole_tasks
 
 from relplan.ground import GroundingError, ground
 from relplan.lang import ast as A
@@ -36,10 +36,7 @@ def assert_agrees(domain: A.Domain) -> Named:
 
 
 def checked(text: str, name: str = "case.rules") -> A.Domain:
-    result = load_text(text, name=name)
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    assert result.domain is not None
-    return result.domain
+    return valid(load_text(text, name=name))
 
 
 @pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: p.name)

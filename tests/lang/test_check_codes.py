@@ -9,54 +9,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from testsupport import KIT, edit_kit, marked
 
 from relplan.ground import GroundingError, ground
 from relplan.lang import load_text
 from relplan.lang.diagnostics import Diagnostic, Severity
 from relplan.lang.load import load_file
 
-BASE = """\
-domain kit
-types { agent, tool }
-objects {
-  A, B : agent
-  T : tool
-}
-predicates {
-  (free agent)
-  (has agent tool)
-}
-activities { (taking agent tool) }
-options { wait = on }
-rewards { goal = 10 }
-DecisionRule take {
-  X: agent, Y: tool
-  { (free X) (has X Y)! (taking X Y)! }
-  { (taking X Y)=1.0 (free X)! }
-}
-Rule {
-  X: agent, Y: tool
-  { (Terminate taking X Y) }
-  { (Terminate taking X Y)! (taking X Y)! (has X Y) (free X) }
-}
-start { (free A) (free B) }
-goal { (has A T) }
-"""
-
-MARK = "@@"
-
-
-def _marked(text: str) -> tuple[str, int, int]:
-    """The text without its marker, and the marker's 1-based line and column."""
-    at = text.index(MARK)
-    line = text.count("\n", 0, at) + 1
-    col = at - (text.rfind("\n", 0, at) + 1) + 1
-    return text.replace(MARK, "", 1), line, col
+BASE = KIT
 
 
 def _edit(old: str, new: str) -> str:
-    assert BASE.count(old) == 1, old
-    return BASE.replace(old, new)
+    return edit_kit((old, new))
 
 
 # code -> (text with marker, expected severity)
@@ -179,8 +143,8 @@ def test_base_domain_is_clean() -> None:
 
 @pytest.mark.parametrize("code", sorted(CASES))
 def test_code_line_and_column(code: str) -> None:
-    marked, severity = CASES[code]
-    text, line, col = _marked(marked)
+    case, severity = CASES[code]
+    text, line, col = marked(case)
     result = load_text(text, "kit.rules")
     assert (line, col) in _found(result.diagnostics, code), [
         d.headline() for d in result.diagnostics

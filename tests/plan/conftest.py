@@ -2,15 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
+from testsupport import DOMAINS, load_task, task_from_text
 
-from relplan.ground import ground
 from relplan.ground.task import GroundTask
-from relplan.lang.load import load_file, load_text
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 
 # fix reaches the goal (return 10 - 1 = 9); smash is a dead end (-1 - 10 = -11); flip is a
 # fair coin that changes nothing that matters (-1 per flip).
@@ -34,11 +29,9 @@ deadend { X: item { (broken X) } }
 # Module scope, as each test file had it: no task is shared between test files.
 @pytest.fixture(scope="module")
 def tiny() -> GroundTask:
-    result = load_text(TINY, "tiny.rules")
-    assert result.ok, result.diagnostics
-    return ground(result.domain)
+    return task_from_text(TINY, "tiny.rules")
 
 
 @pytest.fixture(scope="module")
 def toolbox() -> GroundTask:
-    return ground(load_file(DOMAINS / "toolbox.rules").domain)
+    return load_task(DOMAINS / "toolbox.rules")

@@ -5,10 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from testsupport import task_from_text
 
 from relplan.gen.random_tasks import solvable_tasks
-from relplan.ground import ground
-from relplan.lang import load_text
 from relplan.plan.defaults import DEFAULT, PlannerSetting, build_planner
 from relplan.plan.episode import run_episodes
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
@@ -26,16 +25,10 @@ MEAN_FRACTION, TASK_FRACTION, SIGMAS = 0.8, 0.5, 2.5
 TASKS = solvable_tasks(3, seed=100, max_states=300)
 
 
-def _task(text: str, name: str):
-    domain = load_text(text, name=name).domain
-    assert domain is not None
-    return ground(domain)
-
-
 def test_default_planner_against_the_optimum_on_random_tasks() -> None:
     ratios, tolerances = [], []
     for st in TASKS:
-        task = _task(st.text, f"random-{st.seed}.rules")
+        task = task_from_text(st.text, f"random-{st.seed}.rules")
         h = None
         if DEFAULT.heuristic != "none":
             h = make_heuristic(DEFAULT.heuristic, HeuristicRequest(task=task, quiet=True))

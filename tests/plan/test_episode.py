@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testsupport import task_from_text
 
-from relplan.ground import ground
-from relplan.lang.load import load_text
 from relplan.plan.episode import RunSummary, episode_seeds, run_episode, run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.random_policy import RandomPlanner
@@ -31,9 +30,7 @@ deadend { X: pos { (bad X) (at P1) } }
 
 @pytest.fixture(scope="module")
 def counter():
-    result = load_text(COUNTER, "counter.rules")
-    assert result.ok, result.diagnostics
-    return ground(result.domain)
+    return task_from_text(COUNTER, "counter.rules")
 
 
 def test_episode_to_the_goal_with_discounted_return(counter):
@@ -88,9 +85,7 @@ goal { (at P1) (at P0) }
 
 
 def test_stuck_episode_ends_truncated():
-    result = load_text(STUCK, "stuck.rules")
-    assert result.ok, result.diagnostics
-    task = ground(result.domain)
+    task = task_from_text(STUCK, "stuck.rules")
     leave = task.decision_index("leave P0")
     res = run_episode(task, MCPlanner(task, MCOptions(rollouts=30)), seed=0)
     # the goal cannot hold: episodes end stuck (after `leave`) or at the horizon

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from relaxsupport import solved, space_batch, task_named
-from testsupport import task_from_text
+from testsupport import NO_GOAL, task_from_text
 
 from relplan.plan.heuristic import (
     BUILTIN_HEURISTICS,
@@ -23,17 +23,6 @@ from relplan.plan.relaxed_heuristic import (
 )
 from relplan.sim import reference as R
 from relplan.sim.batch import BatchState
-
-NO_GOAL = """
-domain nogoal
-types { item }
-objects { A : item }
-predicates { (done item) }
-options { wait = off }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule fix { X: item { (done X)! } { (done X) } }
-start { }
-"""
 
 # `open` needs (locked A)! and nothing ever unlocks A: grounding (which ignores negative
 # preconditions) keeps the goal, the relaxation with not-facts proves it unreachable.

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testsupport import CHAINING_LOOP, DOMAINS, Optimist, load_task, task_from_text
 
-from relplan.ground import ground
-from relplan.lang.load import load_text
 from relplan.plan.episode import run_episode, run_episodes
 from relplan.plan.protocol import make_simulator_for
 from relplan.plan.random_policy import RandomPlanner
@@ -31,25 +30,13 @@ deadend { X: item { (broken X) } }
 """
 
 
-class Optimist:
-    """V̂ = 100 for every live state."""
-
-    name, kind = "optimist", "state"
-
-    def state_values(self, bs, applicable):
-        return np.where(bs.done, 0.0, 100.0)
-
-    def action_values(self, bs, applicable):
-        raise NotImplementedError
-
-
 def _start(task):
     return make_simulator_for(task).reset(1, np.random.default_rng(0))
 
 
 @pytest.fixture(scope="module")
 def sure():
-    return ground(load_text(SURE, "sure.rules").domain)
+    return task_from_text(SURE, "sure.rules")
 
 
 @pytest.mark.parametrize("backup", ["mc", "maxuct"])
@@ -209,24 +196,7 @@ def test_time_limit_budget(toolbox):
 
 
 def test_chaining_loop_is_a_chaining_error():
-    loop = ground(
-        load_text(
-            """
-domain loop
-types { item }
-objects { A : item }
-predicates { (on item) (go item) }
-options { wait = on horizon = 5 }
-rewards { goal = 1 step_cost = 1 }
-DecisionRule start { X: item { (go X)! } { (go X) } }
-Rule { X: item { (go X) (on X)! } { (on X) } }
-Rule { X: item { (go X) (on X) } { (on X)! } }
-start { }
-goal { (on A) (go A)! }
-""",
-            "loop.rules",
-        ).domain
-    )
+    loop = task_from_text(CHAINING_LOOP, "loop.rules")
     planner = THTSPlanner(loop, THTSOptions(rollouts=3))
     with pytest.raises(ChainingError):
         planner.plan(_start(loop), np.random.default_rng(0))
@@ -260,13 +230,9 @@ def _root_init(planner):
 
 
 def test_relaxation_heuristics_run_compiled_with_the_same_values():
-    from pathlib import Path
-
-    from relplan.lang.load import load_file
     from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
-    domains = Path(__file__).resolve().parents[2] / "domains"
-    task = ground(load_file(domains / "sysadmin.rules").domain)
+    task = load_task(DOMAINS / "sysadmin.rules")
     h = make_heuristic("hff", HeuristicRequest(task=task))
     opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct")
     inline = THTSPlanner(task, opts, h)
@@ -280,14 +246,10 @@ def test_relaxation_heuristics_run_compiled_with_the_same_values():
 
 
 def test_relaxation_dead_ends_are_labelled_solved():
-    from pathlib import Path
-
-    from relplan.lang.load import load_file
     from relplan.plan.heuristic import HeuristicRequest, make_heuristic
     from relplan.plan.thts.step import RUNNING
 
-    domains = Path(__file__).resolve().parents[2] / "domains"
-    task = ground(load_file(domains / "sysadmin.rules").domain)  # a dead end nobody declared
+    task = load_task(DOMAINS / "sysadmin.rules")  # a dead end nobody declared
     h = make_heuristic("hmax", HeuristicRequest(task=task))
     planner = THTSPlanner(task, THTSOptions(rollouts=300, depth=0), h)
     planner.plan(_start(task), np.random.default_rng(0))

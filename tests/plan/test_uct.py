@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testsupport import Optimist
 
 from relplan.plan.episode import run_episode, run_episodes
 from relplan.plan.protocol import make_simulator_for
@@ -61,15 +62,6 @@ def test_uct_is_deterministic_by_seed(toolbox):
 
 
 def test_heuristic_leaves(tiny):
-    class Optimist:
-        name, kind = "optimist", "state"
-
-        def state_values(self, bs, applicable):
-            return np.where(bs.done, 0.0, 100.0)
-
-        def action_values(self, bs, applicable):
-            raise NotImplementedError
-
     planner = UCTPlanner(tiny, UCTOptions(rollouts=30, depth=0), Optimist())
     start = make_simulator_for(tiny).reset(1, np.random.default_rng(0))
     d = planner.plan(start, np.random.default_rng(0))

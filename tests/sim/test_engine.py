@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testsupport import DOMAINS
+from testsupport import load_task as task_of
+from testsupport import task_from_text as task_from
 
-from relplan.ground import GroundTask, ground
-from relplan.lang.load import load_file, load_text
+from relplan.ground import GroundTask
 from relplan.sim import (
     BatchState,
     ChainingError,
@@ -20,21 +22,8 @@ from relplan.sim import (
 )
 from relplan.sim.episodes import random_decisions
 
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 FIELDS = ("facts", "timers", "time", "steps", "last", "success", "dead_end", "truncated")
-
-
-def task_of(path: Path) -> GroundTask:
-    result = load_file(path)
-    assert result.ok
-    return ground(result.domain)
-
-
-def task_from(text: str) -> GroundTask:
-    result = load_text(text)
-    assert result.ok, [d.headline() for d in result.diagnostics if d.is_error]
-    return ground(result.domain)
 
 
 @pytest.fixture(scope="module")

@@ -2,16 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
+from testsupport import DOMAINS, load_task, task_from_text
 
-from relplan.ground import ground
-from relplan.lang.load import load_file, load_text
 from relplan.sim import make_simulator
 from relplan.sim.episodes import random_decisions, run_random_episodes, summary
-
-DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 
 
 def test_random_decisions_are_applicable_and_uniform() -> None:
@@ -35,7 +30,7 @@ def test_discounted_return() -> None:
         .read_text("utf-8")
         .replace("discount = 1.0", "discount = 0.9")
     )
-    task = ground(load_text(text).domain)
+    task = task_from_text(text)
     eps = run_random_episodes(make_simulator(task), 5, seed=2)
     for e in eps:
         assert e.outcome in ("success", "horizon")
@@ -58,7 +53,7 @@ goal { (won A) }
 
 
 def test_episode_without_any_decision_ends() -> None:
-    task = ground(load_text(NO_WAIT).domain)
+    task = task_from_text(NO_WAIT)
     eps = run_random_episodes(make_simulator(task), 3, seed=0)
     assert [(e.decisions, e.outcome, e.success, e.dead_end) for e in eps] == [
         (1, "no decision", False, False)
@@ -68,7 +63,7 @@ def test_episode_without_any_decision_ends() -> None:
 
 
 def test_many_episodes_span_batches() -> None:
-    task = ground(load_file(DOMAINS / "toolbox.rules").domain)
+    task = load_task(DOMAINS / "toolbox.rules")
     sim = make_simulator(task)
     a = run_random_episodes(sim, 1500, seed=4)
     b = run_random_episodes(sim, 1500, seed=4)
