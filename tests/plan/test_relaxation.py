@@ -103,13 +103,20 @@ def test_undeclared_dead_end_is_found_through_negative_preconditions() -> None:
     assert TYRES  # the domain the test is about
 
 
-@pytest.mark.parametrize("name", SOLVED)
-def test_compiled_search_agrees_with_a_naive_fixpoint(name: str) -> None:
+def _sampled_states(name: str, seed: int):
+    """A solved domain's determinisation, compiled relaxation, reachable states as a batch
+    and up to 60 of its rows drawn with ``seed``."""
     sol = solved(name)
     det = determinise(sol.task)
     tables = compile_relaxed(sol.task, det=det)
     bs, _ = space_batch(sol)
-    rows = np.random.default_rng(0).choice(len(bs), size=min(len(bs), 60), replace=False)
+    rows = np.random.default_rng(seed).choice(len(bs), size=min(len(bs), 60), replace=False)
+    return det, tables, bs, rows
+
+
+@pytest.mark.parametrize("name", SOLVED)
+def test_compiled_search_agrees_with_a_naive_fixpoint(name: str) -> None:
+    det, tables, bs, rows = _sampled_states(name, 0)
     hmax = relaxed_values(tables, bs.facts[rows], bs.timers[rows], "hmax")
     hadd = relaxed_values(tables, bs.facts[rows], bs.timers[rows], "hadd")
     for i, b in enumerate(rows):
@@ -119,11 +126,7 @@ def test_compiled_search_agrees_with_a_naive_fixpoint(name: str) -> None:
 
 @pytest.mark.parametrize("name", SOLVED)
 def test_relaxed_plans_replay_in_the_relaxation(name: str) -> None:
-    sol = solved(name)
-    det = determinise(sol.task)
-    tables = compile_relaxed(sol.task, det=det)
-    bs, _ = space_batch(sol)
-    rows = np.random.default_rng(1).choice(len(bs), size=min(len(bs), 60), replace=False)
+    det, tables, bs, rows = _sampled_states(name, 1)
     hff = relaxed_values(tables, bs.facts[rows], bs.timers[rows], "hff")
     hadd = relaxed_values(tables, bs.facts[rows], bs.timers[rows], "hadd")
     hmax = relaxed_values(tables, bs.facts[rows], bs.timers[rows], "hmax")
