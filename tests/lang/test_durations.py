@@ -6,15 +6,23 @@ from __future__ import annotations
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from testsupport import edit_kit, marked
 
 from relplan.lang import ast as A
 from relplan.lang import load_text
-from relplan.lang.diagnostics import RulesError
+from relplan.lang.diagnostics import Diagnostic, RulesError
 from relplan.lang.format import format_text
 from relplan.lang.parse import parse_rules_file
-from tests.lang.test_check_codes import _edit, _found, _marked
 
 FIXED = "{ (taking X Y)=1.0 (free X)! }"
+
+
+def _edit(old: str, new: str) -> str:
+    return edit_kit((old, new))
+
+
+def _found(diags: list[Diagnostic], code: str) -> list[tuple[int, int]]:
+    return [(d.span.line, d.span.column) for d in diags if d.code == code]
 
 
 def _with(duration: str) -> str:
@@ -75,7 +83,7 @@ CASES = {
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_each_duration_diagnostic_has_its_position(case: str) -> None:
     code, duration, words = CASES[case]
-    text, line, col = _marked(_with(duration))
+    text, line, col = marked(_with(duration))
     result = load_text(text, "kit.rules")
     assert not result.ok
     assert (line, col) == (17, 18)
@@ -89,7 +97,7 @@ def test_each_duration_diagnostic_has_its_position(case: str) -> None:
 
 
 def test_a_distribution_in_a_precondition_is_rp207() -> None:
-    text, line, col = _marked(
+    text, line, col = marked(
         _edit(
             "{ (free X) (has X Y)! (taking X Y)! }",
             "{ (free X) (has X Y)! @@(taking X Y)=uniform(1.0 2.0) }",
