@@ -303,7 +303,7 @@ def test_self_loops_are_valued_by_their_parent():
     # The optimist values every live state at 100. Searched as a fresh subtree, WAIT's
     # child (the same state) keeps that value while the trials through `try` find its
     # risk, and WAIT wins; valued by its parent, WAIT is worth a step less than trying.
-    task = ground(load_text(RETRY, "retry.rules").domain)
+    task = task_from_text(RETRY, "retry.rules")
     try_ = task.decision_index("try A")
     opts = THTSOptions(rollouts=60, init="heuristic", backup="maxuct", depth=0)
     planner = THTSPlanner(task, opts, Optimist())
@@ -364,7 +364,7 @@ def test_initialisation_samples_the_end_of_a_started_activity(compiled):
     # its risk shows: 0.6 * (good) + 0.4 * (dead end, -100)
     from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
-    task = ground(load_text(SHORTCUT, "shortcut.rules").domain)
+    task = task_from_text(SHORTCUT, "shortcut.rules")
     h = make_heuristic("hadd", HeuristicRequest(task=task))
     hh = h if compiled else _Delegate(h)
     safe, risky = task.decision_index("start_safe R1 A"), task.decision_index("start_risky R1 A")

@@ -2,7 +2,8 @@
 
 Both planners run 40 episodes (episodes 0..39 of seed 0) on three small suite domains with
 the same options: N = 16 simulations per decision in waves of 4, UCB1 constant 1, leaves
-evaluated by a random rollout to the end of the episode, tree reuse, the mean backup. The
+evaluated by a random rollout to the end of the episode, tree reuse, the mean backup, and
+self-loops searched like any other child (``loops=False``: uct has no such rule). The
 success rates and the mean returns must agree within a 99.9 % confidence interval of their
 difference (normal approximation, |Δ| <= 3.29 · SE with SE from both samples; a difference
 of two identical constant samples is 0). The draws differ between the two (thts draws in
@@ -38,7 +39,7 @@ def _within(a: np.ndarray, b: np.ndarray) -> tuple[bool, float, float]:
 @pytest.mark.parametrize("name", ["tireworld.rules", "sysadmin.rules", "crossing.rules"])
 def test_thts_agrees_with_uct(name: str) -> None:
     task = ground(load_file(DOMAINS / name).domain)
-    thts = THTSPlanner(task, THTSOptions(rollouts=N, wave=WAVE))
+    thts = THTSPlanner(task, THTSOptions(rollouts=N, wave=WAVE, loops=False))
     uct = UCTPlanner(task, UCTOptions(rollouts=N, wave=WAVE))
     a_run, b_run = run_episodes(task, thts, EPISODES, 0), run_episodes(task, uct, EPISODES, 0)
     for measure in ("success", "return_"):
