@@ -42,6 +42,7 @@ class PlannerSetting:
     wave: int | None = None  # uct, thts
     init: Literal["none", "heuristic"] = "none"  # thts
     init_visits: int = 1  # thts
+    init_samples: int | None = None  # thts (None: its default)
 
     def with_heuristic(self, name: str, depth: int | None = None) -> PlannerSetting:
         """The same setting with heuristic ``name`` (at ``depth``, or the setting's own
@@ -112,6 +113,7 @@ def build_planner(
             depth=s.depth,
             init=s.init,
             init_visits=s.init_visits,
+            **({} if s.init_samples is None else {"init_samples": s.init_samples}),
             wave=s.wave,
             rollout_dead_ends=s.rollout_dead_ends,
         )
@@ -122,7 +124,9 @@ def build_planner(
 # The default of `relplan run FILE` (see docs/planners.md, "The default planner").
 # THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
 # nodes initialised from h_add on the all-outcomes determinisation (PROST's recipe) and
-# new leaves valued by it, 100 trials per decision.
+# new leaves valued by it, 100 trials per decision; thts's own defaults for the rest
+# (self-loops valued by their parent; initial values sampled on to the end of the running
+# activities, 8 samples of a random decision).
 DEFAULT = PlannerSetting(
     "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=100
 )

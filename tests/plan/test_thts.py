@@ -376,3 +376,39 @@ def test_initialisation_samples_the_end_of_a_started_activity(compiled):
     blind = THTSPlanner(task, dataclasses.replace(opts, init_ends=False), hh)
     blind.plan(_start(task), np.random.default_rng(0))
     assert _root_init(blind)[risky] > _root_init(blind)[safe]
+
+
+# a spoiled item can never be finished: a dead end nobody declared, made only by the
+# negative precondition (dirty X)!, which h_add's estimate ignores (h_max's not-facts see it)
+SPOIL = """
+domain spoil
+types { item }
+objects { A : item }
+predicates { (done item) (dirty item) }
+options { wait = on horizon = 20 }
+rewards { goal = 100 step_cost = 1 }
+DecisionRule quick { X: item { (done X)! (dirty X)! } { (done X) } { (dirty X) } p=[.5 .5] }
+start { }
+goal { (done A) }
+"""
+
+
+def test_compiled_hadd_labels_dead_ends_of_negative_preconditions():
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    task = task_from_text(SPOIL, "spoil.rules")
+    h = make_heuristic("hadd", HeuristicRequest(task=task))
+    planner = THTSPlanner(task, THTSOptions(rollouts=20, init="heuristic", backup="maxuct"), h)
+    planner.plan(_start(task), np.random.default_rng(0))
+    tree, root = planner.tree, planner.root
+    cn = {int(tree.c_action[j]): j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])}
+    quick = cn[task.decision_index("quick A")]
+    dirty = task.fact_index["(dirty A)"]
+    spoiled = [int(c) for c in _children(tree, quick) if tree.facts[c, dirty]]
+    assert len(spoiled) == 1
+    i = spoiled[0]
+    assert tree.solved[i] and tree.cn0[i] < 0  # labelled dead, never searched
+    bs = _start(task)
+    bs.facts[0], bs.steps[0] = tree.facts[i], tree.steps[i]
+    assert h.dead_ends(bs)[0]
+    assert tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]  # -19: the horizon

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.ground.task import GroundTask
-from relplan.plan.relaxation import RelaxedTables, Scratch, evaluate_in, new_scratch
+from relplan.plan.relaxation import H_MAX, RelaxedTables, Scratch, evaluate_in, new_scratch
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
 from relplan.sim.kernel import njit
 
@@ -33,6 +33,9 @@ class Relaxed(NamedTuple):
     scratch: Scratch
     time_tables: RelaxedTables  # the "time" metric's (the stand-in when unused)
     time_scratch: Scratch
+    dead_tables: RelaxedTables  # h_max with negative preconditions compiled: the dead ends
+    dead_scratch: Scratch
+    separate_dead: np.ndarray  # (1,) bool: dead_tables are not the estimate's own tables
     params: ValueParams
     code: np.ndarray  # (1,) int64: relaxation.GOAL_COUNT / H_MAX / H_ADD / H_FF; -1 none
     timed: np.ndarray  # (1,) bool: the time tables count
@@ -44,11 +47,15 @@ def relaxed_for(heuristic: object) -> Relaxed | None:
         return None
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
+    dt = heuristic.dead_tables
     return Relaxed(
         t,
         new_scratch(t),
         tt,
         new_scratch(tt),
+        dt,
+        new_scratch(dt),
+        np.array([dt is not t]),
         heuristic.params,
         np.array([heuristic.code]),
         np.array([heuristic.time_tables is not None]),
@@ -69,13 +76,19 @@ def _stand_in() -> tuple[RelaxedTables, ValueParams]:
 def no_relaxed() -> Relaxed:
     tables, params = _stand_in()
     sc = new_scratch(tables)
-    return Relaxed(tables, sc, tables, sc, params, np.array([-1]), np.array([False]))
+    no = np.array([False])
+    return Relaxed(tables, sc, tables, sc, tables, sc, no, params, np.array([-1]), no.copy())
 
 
 @njit(cache=True, nogil=True)
 def relaxed_value(rx, facts, timers, b, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of row ``b`` and whether h = inf there."""
     h = evaluate_in(rx.tables, rx.scratch, facts[b], timers[b], rx.code[0])
+    if np.isfinite(h) and rx.separate_dead[0]:
+        # as RelaxedHeuristic._costs: the dead ends come from h_max with not-facts, which
+        # sees the dead ends only a negative precondition makes (the estimate may ignore them)
+        if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts[b], timers[b], H_MAX)):
+            h = np.inf
     h_time = 0.0
     if rx.timed[0] and np.isfinite(h):
         h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts[b], timers[b], rx.code[0])
