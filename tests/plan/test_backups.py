@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from testsupport import task_from_text
 
 from relplan.plan.mc import decision_from_returns
 from relplan.plan.protocol import make_simulator_for
 from relplan.plan.uct import Node, UCTOptions, UCTPlanner
+from relplan.sim.streams import CounterDraws
 
 
 def test_mc_statistics_have_their_types_and_one_rollout_is_its_own_mean() -> None:
@@ -80,3 +82,53 @@ def test_uct_backups_keep_the_tree_consistent(tiny, wave: int) -> None:
     assert seen_terminal and root.children[fix]  # the goal was reached, more than once
     ((goal, _),) = root.children[fix].values()
     assert goal.terminal and goal.total == root.n[fix] > 1
+
+
+# Two paths into one state: `left` and `right` lead to different states, `join` from either
+# (or from the start) to the same goal state, so within one wave two simulations at
+# different nodes can create the same (action, outcome) child at the same depth.
+JOIN = """
+domain join
+types { item }
+objects { A : item }
+predicates { (left item) (right item) (joined item) }
+options { wait = off horizon = 4 }
+rewards { goal = 10 step_cost = 1 }
+DecisionRule left { X: item { (left X)! (right X)! (joined X)! } { (left X) } }
+DecisionRule right { X: item { (left X)! (right X)! (joined X)! } { (right X) } }
+DecisionRule join { X: item { (joined X)! } { (joined X) (left X)! (right X)! } }
+start { }
+goal { (joined A) }
+"""
+
+
+@pytest.mark.parametrize("wave", [2, 4])
+def test_uct_children_of_two_parents_in_one_wave_are_each_parents(wave: int) -> None:
+    """Simulations of one wave that reach the same new state from different nodes give
+    each node its own child: every node's visits are its children's arrivals."""
+    task = task_from_text(JOIN, "join.rules")
+    for seed in range(3):
+        planner = UCTPlanner(task, UCTOptions(rollouts=4 * wave, wave=wave, exploration=5.0))
+        start = make_simulator_for(task).reset(1, np.random.default_rng(0))
+        planner.plan(start, np.random.default_rng(seed))
+        for node in nodes(planner.root):
+            for a, outcomes in node.children.items():
+                assert node.n[a] == sum(child.total for child, _ in outcomes.values()), seed
+
+
+def test_uct_tree_steps_draw_at_the_documented_counter(tiny, monkeypatch) -> None:
+    """docs/semantics.md's draw contract: a simulation's step from a state at step counter
+    s draws at counter t = s + 1, as the real episode and mc's rollouts do."""
+    planner = UCTPlanner(tiny, UCTOptions(rollouts=12, wave=4))
+    step, checked = planner.sim.step, []
+
+    def spy(rows, actions, draws):
+        if isinstance(draws, CounterDraws):
+            checked.append(np.array_equal(draws.t, rows.steps.astype(np.uint64) + 1))
+        return step(rows, actions, draws)
+
+    monkeypatch.setattr(planner.sim, "step", spy)
+    planner.plan(
+        make_simulator_for(tiny).reset(1, np.random.default_rng(0)), np.random.default_rng(1)
+    )
+    assert checked and all(checked)
