@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ground.naive import Named, by_name, naive_ground
-from testsupport import valid, whole_tasks
+from testsupport import load_task, valid, whole_tasks
 
 from relplan.ground import GroundingError, ground
 from relplan.lang import ast as A
@@ -347,6 +347,7 @@ def test_empty_types_and_terminate_preconditions() -> None:
 
 
 def test_rp301_names_a_dead_end() -> None:
+    """A named dead end by its name, an unnamed one as `deadend`."""
     objects = ", ".join(f"O{i}" for i in range(1, 31))
     text = (
         f"domain big\ntypes {{ obj }}\nobjects {{ {objects} : obj }}\n"
@@ -354,6 +355,19 @@ def test_rp301_names_a_dead_end() -> None:
         "deadend crowd { A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }\n"
         "start { }\ngoal { (p O1) }\n"
     )
-    with pytest.raises(GroundingError) as info:
-        ground(checked(text))
-    assert info.value.diagnostic.message.startswith("rule `crowd` could have up to 729,000,000")
+    for name, case in (("crowd", text), ("deadend", text.replace("deadend crowd", "deadend"))):
+        with pytest.raises(GroundingError) as info:
+            ground(checked(case))
+        assert info.value.diagnostic.message.startswith(
+            f"rule `{name}` could have up to 729,000,000"
+        )
+
+
+@pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: p.name)
+def test_every_rule_instance_knows_its_index(path: Path) -> None:
+    """A ground rule's ``index`` is its place in its list, WAIT's is 0, and
+    ``decision_index`` (which reads it) finds every decision by name."""
+    task = load_task(path)
+    for rules in (task.decisions, task.world_rules):
+        assert [r.index for r in rules] == list(range(len(rules)))
+    assert [task.decision_index(d.name) for d in task.decisions] == list(range(task.n_decisions))
