@@ -18,6 +18,8 @@ from ground.naive import Named, by_name, naive_ground
 from testsupport import load_task, valid, whole_tasks
 
 from relplan.ground import GroundingError, ground
+from relplan.ground.grounder import domain_hash
+from relplan.ground.signature import domain_signature
 from relplan.lang import ast as A
 from relplan.lang.load import load_file, load_text
 
@@ -174,6 +176,27 @@ def test_includes_and_problem_files(tmp_path: Path) -> None:
     assert named.init_timers == {("(moving R2 Lab)", 1.0)}
     assert ("(moving R2 Lab)", "(Terminate moving R2 Lab)") in named.terminates
     assert "(at R2 Hall)" in named.goal.neg and named.goal_reachable
+    # what the task says of itself besides its rules
+    task = ground(result.domain)
+    assert (task.name, task.problem) == ("shuttle", "two_rooms")
+    assert task.objects == ("R1", "R2", "Hall", "Lab", "Shed")
+    assert task.fact_index == {f: i for i, f in enumerate(task.facts)} and task.facts
+    assert task.domain_hash == domain_hash(result.domain) and len(task.domain_hash) == 16
+    assert task.signature == domain_signature(result.domain)
+
+
+def test_static_facts_are_listed_in_the_facts_order() -> None:
+    """Declaration order of the predicates, then of the objects (not alphabetical)."""
+    task = ground(
+        checked(
+            "domain roads\ntypes { loc }\nobjects { B, A : loc }\n"
+            "predicates { (road loc loc) (near loc loc) (at loc) }\n"
+            "DecisionRule go { X: loc, Y: loc\n"
+            "  { (at X) (road X Y) (near X Y)! } { (at X)! (at Y) } }\n"
+            "start { (at B) (near A B) (road A B) (road B A) }\ngoal { (at A) }\n"
+        )
+    )
+    assert task.static_facts == ("(road B A)", "(road A B)", "(near A B)")
 
 
 # --- random domains --------------------------------------------------------------------
@@ -347,7 +370,8 @@ def test_empty_types_and_terminate_preconditions() -> None:
 
 
 def test_rp301_names_a_dead_end() -> None:
-    """A named dead end by its name, an unnamed one as `deadend`."""
+    """A named dead end by its name, an unnamed one as `deadend`, a reward term as
+    `reward`."""
     objects = ", ".join(f"O{i}" for i in range(1, 31))
     text = (
         f"domain big\ntypes {{ obj }}\nobjects {{ {objects} : obj }}\n"
@@ -355,7 +379,14 @@ def test_rp301_names_a_dead_end() -> None:
         "deadend crowd { A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }\n"
         "start { }\ngoal { (p O1) }\n"
     )
-    for name, case in (("crowd", text), ("deadend", text.replace("deadend crowd", "deadend"))):
+    crowd = "{ A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }"
+    paid = text.replace(f"deadend crowd {crowd}", f"rewards {{ reward 1 {crowd} }}")
+    cases = (
+        ("crowd", text),
+        ("deadend", text.replace("deadend crowd", "deadend")),
+        ("reward", paid),
+    )
+    for name, case in cases:
         with pytest.raises(GroundingError) as info:
             ground(checked(case))
         assert info.value.diagnostic.message.startswith(
