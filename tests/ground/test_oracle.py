@@ -402,3 +402,24 @@ def test_every_rule_instance_knows_its_index(path: Path) -> None:
     for rules in (task.decisions, task.world_rules):
         assert [r.index for r in rules] == list(range(len(rules)))
     assert [task.decision_index(d.name) for d in task.decisions] == list(range(task.n_decisions))
+
+
+def test_every_row_of_a_join_is_read_whatever_the_set_order() -> None:
+    """A literal repeating a variable, `(r X X)` with X an agent, over many `r` rows: the
+    rows that repeat no object and the item rows (outside X's type) must each be skipped,
+    never end the scan. Rows are sets (their order follows string hashing, new in every
+    process), so a scan that stopped at the first such row would keep all five
+    `mirror` instances only if they all came first: probability 1 / C(25, 5) < 2e-5 for
+    the repeat check, 1 / C(15, 5) < 4e-4 for the type check."""
+    agents = [f"A{i}" for i in range(1, 6)]
+    items = [f"I{i}" for i in range(1, 11)]
+    rows = [f"(r {a} {b})" for a in agents for b in agents] + [f"(r {i} {i})" for i in items]
+    text = (
+        "domain repeats\ntypes { agent, item }\n"
+        f"objects {{ {', '.join(agents)} : agent  {', '.join(items)} : item }}\n"
+        "predicates { (r thing thing) (twin agent) }\n"
+        "DecisionRule mirror { X: agent { (r X X) (twin X)! } { (twin X) } }\n"
+        f"start {{ {' '.join(rows)} }}\ngoal {{ (twin A1) }}\n"
+    )
+    named = assert_agrees(checked(text))
+    assert [r.name for r in named.decisions] == ["WAIT"] + [f"mirror {a}" for a in agents]
