@@ -92,7 +92,12 @@ TARGETS = {
         Target(
             "uct-backup",
             "relplan/plan/uct.py",
-            ("tests/plan/test_uct.py", "tests/plan/test_backups.py"),
+            # test_planners_durations: uct's timer grid for continuous durations
+            (
+                "tests/plan/test_uct.py",
+                "tests/plan/test_backups.py",
+                "tests/plan/test_planners_durations.py",
+            ),
             _in("relplan.plan.uct", "UCTPlanner._wave"),
         ),
         Target(

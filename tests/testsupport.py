@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from relplan.ground import DEFAULT_MAX_GROUNDINGS, GroundTask, ground
@@ -65,10 +66,10 @@ class StrictRunner(CliRunner):
 runner = StrictRunner()  # the CLI tests' runner (it keeps no state between invocations)
 
 
-def experiment_output(tmp_path_factory, name: str, config: str) -> Path:
+def experiment_output(tmp_path_factory: pytest.TempPathFactory, name: str, config: str) -> Path:
     """The output folder of an experiment config (TOML text) run serially without figures,
     in a fresh temporary folder (for a module-scoped fixture)."""
-    from relplan.experiments import run_experiment
+    from relplan.experiments import run_experiment  # here: most test modules need none of it
 
     folder = tmp_path_factory.mktemp(f"{name}-exp")
     path = folder / f"{name}.toml"
