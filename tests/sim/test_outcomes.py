@@ -245,3 +245,35 @@ def test_chaining_error_names_the_limit() -> None:
     with pytest.raises(R.ChainingError) as exc:
         successors(task, start, task.decision_index("chain3"))
     assert exc.value.rounds == 1 and "after 1 rounds" in str(exc.value)
+
+
+# A world rule that starts an activity of random (discrete) length while chaining: the
+# end of `first` starts `second` for 1 or 2 time units.
+RELAY = """
+domain relay
+predicates { (go) (done) }
+activities { (first) (second) }
+options { wait = on horizon = 10 }
+rewards { goal = 1 }
+DecisionRule start { { (go)! } { (first)=1.0 (go) } }
+Rule { { (Terminate first) }
+  { (Terminate first)! (first)! (second)=discrete(1.0 2.0 p=[.25 .75]) } }
+Rule { { (Terminate second) } { (Terminate second)! (second)! (done) } }
+start { }
+goal { (done) }
+"""
+
+
+def test_a_random_length_started_while_chaining_weights_its_branches() -> None:
+    """Each chained branch's probability is the rule outcome's times the length's (a branch
+    of the chaining frontier with probability q, a length drawn with r: q * r)."""
+    task = _task(RELAY)
+    second = task.fact_index["(second)"]
+    started = _only(task, R.reset(task, R.RngDraws(np.random.default_rng(0))), "start").state
+    wait = task.decision_index("WAIT")
+    dist = sorted((s.state.timers, p) for p, s in successors(task, started, wait))
+    assert dist == [
+        (((second, 1.0),), pytest.approx(0.25)),
+        (((second, 2.0),), pytest.approx(0.75)),
+    ]
+    _check_against_sampling(task, started, wait, np.random.default_rng(4), 400)
