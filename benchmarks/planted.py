@@ -112,6 +112,14 @@ BUGS = {
             ("tests/sim/test_durations.py",),
         ),
         Bug(
+            "duration-kernel",
+            "the compiled kernel's uniform lengths skewed, u -> u * u",
+            "relplan/sim/step.py",
+            "return st.dist_a[k] + u * (st.dist_b[k] - st.dist_a[k])",
+            "return st.dist_a[k] + u * u * (st.dist_b[k] - st.dist_a[k])",
+            ("tests/sim/test_durations.py", "tests/cli/test_simulate_durations.py"),
+        ),
+        Bug(
             "duration-solver",
             "the exact solver keeps a discrete duration at its mean",
             "relplan/sim/outcomes.py",

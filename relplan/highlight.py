@@ -67,6 +67,12 @@ class RulesLexer(RegexLexer):
             (r"\(", Punctuation, "literal"),
             (r"(:)(\s*)(" + NAME + ")", bygroups(Punctuation, Whitespace, Name.Class)),
             (r"(=)(\s*)(" + NUMBER + ")", bygroups(Operator, Whitespace, Number)),
+            # a random duration: `=discrete(1.0 2.0 p=[.5 .5])`, `=uniform(1.0 3.0)`
+            (
+                r"(=)(\s*)(" + NAME + r")(\()",
+                bygroups(Operator, Whitespace, Name.Builtin, Punctuation),
+                "distribution",
+            ),
             (r"(" + NAME + r")(\s*)(=)", bygroups(Name.Attribute, Whitespace, Operator)),
             (NUMBER, Number),
             (r"\bANY\b|\bWAIT\b", Name.Builtin),
@@ -74,6 +80,14 @@ class RulesLexer(RegexLexer):
             (r"[{}\[\],]", Punctuation),
             (r"[=!]", Operator),
             (r".", Text),
+        ],
+        "distribution": [
+            include("common"),
+            (NUMBER, Number),
+            (r"\bp(?=\s*=\s*\[)", Keyword),
+            (r"[=\[\]]", Punctuation),
+            (r"\)", Punctuation, "#pop"),
+            (r".", Text, "#pop"),
         ],
         "literal": [
             include("common"),

@@ -47,6 +47,16 @@ def test_token_kinds() -> None:
     assert kinds["1.0"] in Number and kinds["!"] in Operator and kinds["p"] in Keyword
 
 
+def test_random_durations_lex_as_a_family_and_numbers() -> None:
+    text = "{ (taking X Y)=discrete(1.0 2.0 p=[.5 .5]) (going X)=uniform(1 3) }"
+    tokens = [(t, v) for t, v in lex(text, RulesLexer()) if v.strip()]
+    kinds = {v: t for t, v in tokens}
+    assert kinds["discrete"] in Name.Builtin and kinds["uniform"] in Name.Builtin
+    assert kinds["2.0"] in Number and kinds[".5"] in Number and kinds["p"] in Keyword
+    assert kinds["going"] in Name.Function  # the literal after the distribution
+    assert not [v for t, v in tokens if t in Error]
+
+
 def _patterns(node: object):
     if isinstance(node, dict):
         for key in ("match", "begin", "end"):

@@ -14,10 +14,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from relplan.lang import ast as A
+if TYPE_CHECKING:  # the CLI's start-up imports the task types, not the language (pydantic)
+    from relplan.lang import ast as A
 
 DISCRETE, UNIFORM, EXPONENTIAL = 0, 1, 2
 _CODES = {"discrete": DISCRETE, "uniform": UNIFORM, "exponential": EXPONENTIAL}
@@ -77,8 +79,10 @@ class Distribution:
         return out
 
     def __str__(self) -> str:
+        from relplan.lang.ast import Duration
+
         ps = None if not self.discrete else self.probabilities
-        return str(A.Duration(family=self.family, args=self.args, probabilities=ps))
+        return str(Duration(family=self.family, args=self.args, probabilities=ps))
 
 
 def joint_lengths(dists: Sequence[Distribution], fixed: float = 0.0) -> list[tuple[float, float]]:
