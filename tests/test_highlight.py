@@ -95,3 +95,5 @@ def test_the_textmate_literal_rule_matches_the_toolbox_literals() -> None:
     begins = [m.group(3) for m in re.finditer(lit["begin"], text)]
     assert "grasping" in begins and "fixed" in begins
     assert re.match(lit["end"], ")!=2.5").groups() == (")", "!", "=", "2.5")
+    random = re.match(lit["end"], ")=discrete(1.0 2.0 p=[.5 .5]) (busy X)")
+    assert random is not None and random.group(4) == "discrete(1.0 2.0 p=[.5 .5])"
