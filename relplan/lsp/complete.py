@@ -7,6 +7,7 @@ import re
 from lsprotocol import types as T
 
 from relplan.lang import ast as A
+from relplan.lang.durations import FAMILIES
 from relplan.lsp.index import KEYWORDS, LITERAL_WORDS, Index
 
 _COMPLETION_KIND = {
@@ -27,6 +28,10 @@ def complete(index: Index | None, before: str, line: int) -> list[T.CompletionIt
         items.append(T.CompletionItem(label=label, kind=kind, detail=detail or None))
 
     syms = index.names() if index is not None else []
+    if re.search(r"\)\s*=\s*[A-Za-z_]*$", before):  # `(act X)=|`: a duration's family
+        for fam in FAMILIES.values():
+            add(fam.name, T.CompletionItemKind.Function, f"random duration, e.g. ={fam.example}")
+        return items
     if m is not None:
         head = before[m.start() :].lstrip("(").split()
         typed_last = not before.endswith((" ", "("))
