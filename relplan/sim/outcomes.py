@@ -128,6 +128,15 @@ def _apply(m: int, timers: dict[int, float], effects: Sequence[_Outcome]) -> int
     return m
 
 
+def _apply_one(
+    m: int, timers: Timers, effects: Sequence[_Outcome]
+) -> list[tuple[float, int, Timers]]:
+    """:func:`_apply` as a one-result law (a task without random durations)."""
+    t = dict(timers)
+    m2 = _apply(m, t, effects)
+    return [(1.0, m2, tuple(sorted(t.items())))]
+
+
 def _apply_all(
     m: int, timers: Timers, effects: Sequence[_Outcome]
 ) -> list[tuple[float, int, Timers]]:
@@ -183,6 +192,8 @@ class OutcomeModel:
         if continuous:
             raise ContinuousDurationError(continuous)
         self.task = task
+        # random lengths enumerated only where there are some (the fixed path stays lean)
+        self._apply = _apply_all if task.random_durations else _apply_one
         self.decisions = tuple(_compile_rule(d) for d in task.decisions)
         self.wait = tuple(d.is_wait for d in task.decisions)
         self.world = tuple(_compile_rule(r) for r in task.world_rules)
@@ -289,7 +300,7 @@ class OutcomeModel:
                     q = p
                     for pj, _ in joint:
                         q *= pj
-                    for r, m2, t2 in _apply_all(m, timers, [e for _, e in joint]):
+                    for r, m2, t2 in self._apply(m, timers, [e for _, e in joint]):
                         target = done if (m2 == m and t2 == timers) else nxt
                         target[(m2, t2)] = target.get((m2, t2), 0.0) + q * r
             frontier = nxt
@@ -306,7 +317,7 @@ class OutcomeModel:
             return duration, [(1.0, m, tuple(sorted(t.items())))]
         outs = []
         for p, e in self.decisions[decision].outcomes:
-            outs.extend((p * q, m2, t2) for q, m2, t2 in _apply_all(m, timers, [e]))
+            outs.extend((p * q, m2, t2) for q, m2, t2 in self._apply(m, timers, [e]))
         return 0.0, outs
 
     def _wait(self, m: int, timers: dict[int, float]) -> tuple[int, float]:
