@@ -423,3 +423,19 @@ def test_every_row_of_a_join_is_read_whatever_the_set_order() -> None:
     )
     named = assert_agrees(checked(text))
     assert [r.name for r in named.decisions] == ["WAIT"] + [f"mirror {a}" for a in agents]
+
+
+def test_a_random_start_length_is_kept_beside_its_mean_timer() -> None:
+    """A start-state activity of random length: its timer starts at the mean, and the
+    distribution goes with the task (`init_random`) for the reset to draw from."""
+    task = ground(
+        checked(
+            "domain r\npredicates { (done) }\nactivities { (act) }\n"
+            "Rule { { (Terminate act) } { (Terminate act)! (act)! (done) } }\n"
+            "start { (act)=uniform(1.0 2.0) }\ngoal { (done) }\n"
+        )
+    )
+    f = task.fact_index["(act)"]
+    assert task.init_timers == ((f, 1.5),)
+    ((g, dist),) = task.init_random
+    assert g == f and dist.mean == 1.5 and str(dist) == "uniform(1.0 2.0)"
