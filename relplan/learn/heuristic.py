@@ -25,6 +25,7 @@ given, else fits on ``request.data``, else builds (or reuses) the cached default
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -171,6 +172,36 @@ def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic
 
         return make_lifted_heuristic(name, request)  # type: ignore[return-value]
     task = request.task
+
+    def check(model: RidgeModel, where: str) -> None:
+        check_domain(model, task.name, task.domain_hash, force=request.force, where=where)
+
+    def fit(data: Path) -> RidgeModel:
+        return fit_from_data(data, kind, task, force=request.force, seed=request.seed)
+
+    def default() -> tuple[RidgeModel, str]:
+        from relplan.learn.cache import default_model
+
+        return default_model(task, kind)
+
+    model = model_for(name, kind, request, check=check, fit=fit, default=default)
+    return RidgeHeuristic(model, task, name)
+
+
+def model_for(
+    name: str,
+    kind: FeatureKind,
+    request: HeuristicRequest,
+    *,
+    check: Callable[[RidgeModel, str], None],
+    fit: Callable[[Path], RidgeModel],
+    default: Callable[[], tuple[RidgeModel, str]],
+) -> RidgeModel:
+    """The model a ridge heuristic ``name`` of ``kind`` evaluates: ``request.model``
+    (loaded, of that kind, accepted by ``check``), else ``fit(request.data)``, else
+    ``default()`` (the cached default model and a line about it). The ground-fact and the
+    lifted heuristics differ only in those three functions; a :class:`LearnError` comes
+    out as the registry's :class:`HeuristicError`."""
     try:
         if request.model is not None:
             model = load_model(request.model)
@@ -180,24 +211,20 @@ def make_ridge_heuristic(name: str, request: HeuristicRequest) -> RidgeHeuristic
                     f"but {name} was asked for",
                     f"use --heuristic ridge-{model.kind.value}, or fit a {kind.value} model",
                 )
-            check_domain(
-                model, task.name, task.domain_hash, force=request.force, where=str(request.model)
-            )
+            check(model, str(request.model))
         elif request.data is not None:
-            model = fit_from_data(request.data, kind, task, force=request.force, seed=request.seed)
+            model = fit(request.data)
             say(
                 request,
                 f"{name}: fitted on {request.data} ({model.meta.training.rows} rows, "
                 f"λ = {model.meta.lam:g} by cross validation)",
             )
         else:
-            from relplan.learn.cache import default_model
-
-            model, message = default_model(task, kind)
+            model, message = default()
             say(request, f"{name}: {message}")
     except LearnError as exc:
         raise HeuristicError(exc.message, exc.hint) from None
-    return RidgeHeuristic(model, task, name)
+    return model
 
 
 def fit_from_data(

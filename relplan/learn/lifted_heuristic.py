@@ -21,6 +21,7 @@ can generate them, else on the task itself).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -29,9 +30,9 @@ from relplan.ground.task import GroundTask
 from relplan.learn.dataset import read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import FeatureKind
-from relplan.learn.heuristic import has_success_counts, kind_of, say
+from relplan.learn.heuristic import has_success_counts, kind_of, model_for
 from relplan.learn.lifted import LiftedSpace
-from relplan.learn.model import RidgeModel, load_model
+from relplan.learn.model import RidgeModel
 from relplan.learn.state_graph import TaskGraphs
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest
 from relplan.sim.batch import BatchState
@@ -142,39 +143,28 @@ def make_lifted_heuristic(name: str, request: HeuristicRequest) -> LiftedRidgeHe
     if not kind.lifted:
         raise HeuristicError(f"{name} is not a lifted heuristic", "use ridge-WL or ridge-PC")
     task = request.task
-    try:
-        if request.model is not None:
-            model = load_model(request.model)
-            if model.kind is not kind:
-                raise LearnError(
-                    f"{request.model}: the model has features {model.kind.value}, "
-                    f"but {name} was asked for",
-                    f"use --heuristic ridge-{model.kind.value}, or fit a {kind.value} model",
-                )
-            check_signature(model, task, force=request.force, where=str(request.model))
-        elif request.data is not None:
-            model = fit_lifted_from_data(request.data, kind, task, request)
-            say(
-                request,
-                f"{name}: fitted on {request.data} ({model.meta.training.rows} rows, "
-                f"λ = {model.meta.lam:g} by cross validation)",
-            )
-        else:
-            from relplan.learn.cache import default_lifted_model
 
-            model, message = default_lifted_model(task, kind)
-            say(request, f"{name}: {message}")
-    except LearnError as exc:
-        raise HeuristicError(exc.message, exc.hint) from None
+    def check(model: RidgeModel, where: str) -> None:
+        check_signature(model, task, force=request.force, where=where)
+
+    def fit(data: Path) -> RidgeModel:
+        return fit_lifted_from_data(data, kind, task, request)
+
+    def default() -> tuple[RidgeModel, str]:
+        from relplan.learn.cache import default_lifted_model
+
+        return default_lifted_model(task, kind)
+
+    model = model_for(name, kind, request, check=check, fit=fit, default=default)
     return LiftedRidgeHeuristic(model, task, name)
 
 
 def fit_lifted_from_data(
-    data: object, kind: FeatureKind, task: GroundTask, request: HeuristicRequest
+    data: Path, kind: FeatureKind, task: GroundTask, request: HeuristicRequest
 ) -> RidgeModel:
     from relplan.learn.train import fit_model
 
-    ds = read_dataset(data)  # type: ignore[arg-type]
+    ds = read_dataset(data)
     model = fit_model(ds, kind, seed=request.seed, drop_unreached=has_success_counts(ds)).model
     check_signature(model, task, force=request.force, where=f"the data {data}")
     return model
