@@ -182,7 +182,7 @@ def figure(result: dict, path: Path) -> None:
 
     sizes = [row["size"] for row in result["test"]]
     x = np.arange(len(sizes))
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.4))
     names = ["none", *result["heuristics"]]
     for i, name in enumerate(names):
         succ = [row["runs"][name]["success"] for row in result["test"]]
@@ -205,7 +205,13 @@ def figure(result: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
     a1.set_ylim(-0.05, 1.05)
     a1.legend(fontsize=8)
-    fig.suptitle(f"{result['family']}: {result['setting']}, {result['episodes']} episodes")
+    loads = [r["load_after"] for row in result["test"] for r in row["runs"].values()]
+    fig.suptitle(
+        f"{result['family']}: {result['setting']}, {result['episodes']} episodes\n"
+        f"{result['cpu']}, {os.cpu_count()} cores shared, load average "
+        f"{min(loads):.0f}-{max(loads):.0f} (the same machine's other jobs)",
+        fontsize=9,
+    )
     fig.tight_layout()
     for ext in ("png", "svg"):
         fig.savefig(path.with_suffix(f".{ext}"))
