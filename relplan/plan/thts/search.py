@@ -27,18 +27,30 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.thts.backup import backup_trial
+from relplan.plan.thts.backup import backup_trial, loop_value
 from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
-from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
+from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, same_state, state_hash
 from relplan.sim.kernel_pcg import njit
 
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
 
 # indices into the float parameter vector ``par``
-P_BACKUP, P_EXPLORATION, P_DEPTH, P_INIT, P_INIT_VISITS, P_HAS_H, P_SOLVE = range(7)
+(
+    P_BACKUP,
+    P_EXPLORATION,
+    P_DEPTH,
+    P_INIT,
+    P_INIT_VISITS,
+    P_HAS_H,
+    P_SOLVE,
+    P_LOOPS,
+    P_INIT_SAMPLES,
+    P_INIT_ENDS,
+) = range(10)
+N_PAR = 10
 
 
 class Wave(NamedTuple):
@@ -101,10 +113,13 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
     init = int(par[P_INIT]) == INIT_HEURISTIC
     if tree.size[0] + 1 > tree.n.size or tree.size[1] + 2 * D > tree.c_n.size:
         return FULL
-    if wv.n_e[0] + D > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
+    ks = int(par[P_INIT_SAMPLES])
+    ends = par[P_INIT_ENDS] > 0
+    if wv.n_e[0] + D * ks > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
         return FULL
     backup = int(par[P_BACKUP])
     iv = int(par[P_INIT_VISITS])
+    loops = par[P_LOOPS] > 0
     rf, rt = wv.row_f, wv.row_t
     node = root
     length = 0
@@ -115,7 +130,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
             break
         if tree.cn0[node] < 0:
             if init:
-                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+                status = init_node(tree, kt, node, wv, iv, ks, ends, rng, pcg, jumps, scratch, rx)
                 if status != OK:
                     return status
                 break
@@ -142,6 +157,11 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         length += 1
         if child >= 0:
             tree.count[child] += 1
+            if tree.loop[child]:  # back where it was: valued by the parent, not searched
+                wv.use_node[i] = False
+                wv.val[i] = loop_value(tree, node, backup)
+                node = child
+                break
             node = child
             continue
         steps = tree.steps[node] + 1
@@ -150,8 +170,14 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         tree.count[child] = 1
         tree.sibling[child] = tree.c_child[j]
         tree.c_child[j] = child
+        parent = node
         node = child
         if flag != RUNNING:
+            break
+        if loops and h == tree.hash[parent] and same_state(tree, parent, rf, rt, 0):
+            tree.loop[node] = True
+            wv.use_node[i] = False
+            wv.val[i] = loop_value(tree, parent, backup)
             break
         depth = int(par[P_DEPTH])
         hv = 0.0
@@ -166,7 +192,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
                 wv.val[i] = hv
                 break
         if init:
-            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+            status = init_node(tree, kt, node, wv, iv, ks, ends, rng, pcg, jumps, scratch, rx)
             if status != OK:
                 return status
             break
@@ -224,8 +250,8 @@ def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
         v = wv.e_base[e] + wv.e_mult[e] * values[e]
         if wv.e_kind[e] == KIND_LEAF:
             wv.val[wv.e_ref[e]] = v
-        else:
-            tree.c_init[wv.e_ref[e]] = v
+        else:  # one of the decision's samples, weighted by 1 / samples (init_node)
+            tree.c_init[wv.e_ref[e]] += v
     for p in range(wv.n_pend[0]):
         node = wv.pend[p]
         best = -np.inf
