@@ -49,20 +49,7 @@ import numpy as np
 
 from relplan.ground.task import GroundTask
 from relplan.plan.determinise import Determinisation, determinise
-
-try:
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # the optional extra `relplan[fast]` is not installed
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        """Without numba: the undecorated function (plain Python, same results)."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
+from relplan.sim.jit import HAVE_NUMBA, njit
 
 Metric = Literal["decisions", "time", "cost"]
 METRICS: tuple[str, ...] = ("decisions", "time", "cost")

@@ -58,9 +58,19 @@ log = logging.getLogger("relplan")
 STUCK = 5  # play(): no decision was applicable (the row is marked truncated)
 # The numpy engine names the rules that fired in the current and the last 8 chaining rounds.
 _RECENT_ROUNDS = 8
-# Below this many rows a batch runs on one thread (starting the others costs more).
-PARALLEL_MIN_ROWS = 8
-COMPILE_SECONDS = 40  # what the notice says a first compile takes (measured ~30 s, 2 cores)
+# A batch runs in the parallel region only when its expected work (rows times the decisions
+# each may take: the depth limit, else the horizon left) reaches this many decisions and it
+# has at least two rows per thread. A decision costs ~0.17 us of CPU (toolbox-horizon), so
+# this is ~0.35 ms of serial work: below it the region's fixed cost, and above all waiting
+# at its barrier for a thread the loaded machine has descheduled (wall 2-8x the serial
+# time at 16-128 short rows), outweighs the split (benchmarks/bench_threads.py).
+PARALLEL_MIN_WORK = 2000
+# What the notice says a part's first compile into an empty cache costs, in CPU seconds
+# (wall time is longer on a loaded machine): the rollout kernel (its loops and the step
+# API), and the first planning run of the default planner (the tree search with the step,
+# the rollout and the relaxation heuristics it calls), measured with a fresh
+# NUMBA_CACHE_DIR on the 2-core machine of docs/planners.md.
+COMPILE_SECONDS = {"rollout kernel": 40, "tree search": 40}
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -183,11 +193,15 @@ def task_for(engine: FastEngine) -> StepTask:
     return st
 
 
-def use_parallel(n: int, parallel: bool | None) -> bool:
-    """Whether a batch of ``n`` rows runs on all threads (None: when it is worth it)."""
-    if parallel is None:
-        return HAVE_NUMBA and n >= PARALLEL_MIN_ROWS and get_num_threads() > 1
-    return parallel
+def use_parallel(rows: int, per_row: int, parallel: bool | None) -> bool:
+    """Whether a batch of ``rows`` rows, each taking at most ``per_row`` decisions, runs on
+    all threads: ``parallel`` when given, else when the work is worth a parallel region
+    (:data:`PARALLEL_MIN_WORK`). The choice never changes results (rows draw from their
+    own streams), only where the time goes."""
+    if parallel is not None:
+        return parallel
+    threads = get_num_threads() if HAVE_NUMBA else 1
+    return threads > 1 and rows >= 2 * threads and rows * per_row >= PARALLEL_MIN_WORK
 
 
 def _chaining_error(engine: FastEngine, st: StepTask, rounds: int, last_round) -> ChainingError:
@@ -195,15 +209,16 @@ def _chaining_error(engine: FastEngine, st: StepTask, rounds: int, last_round) -
     return ChainingError([engine.world_names[i] for i in looping], st.max_chaining)
 
 
-_NOTICED = False
+_NOTICED: set[str] = set()
 
 
-def _notice_compile(*dispatchers) -> None:
-    """One line on the ``relplan`` logger when a loop is about to be compiled."""
-    global _NOTICED
-    if _NOTICED or not HAVE_NUMBA:
+def _notice_compile(part: str, *dispatchers) -> None:
+    """One line on the ``relplan`` logger when ``part`` (a key of :data:`COMPILE_SECONDS`)
+    is about to be compiled: once per part and process, when a dispatcher's cache index is
+    missing."""
+    if part in _NOTICED or not HAVE_NUMBA:
         return
-    _NOTICED = True
+    _NOTICED.add(part)
     for d in dispatchers:
         try:
             index = d._cache._cache_file._index_path
@@ -211,9 +226,10 @@ def _notice_compile(*dispatchers) -> None:
             return
         if not os.path.exists(index):
             log.warning(
-                "compiling the rollout kernel, once per installation, ~%d s "
+                "compiling the %s, once per installation, ~%d s of CPU "
                 "(run `relplan warmup` to do it ahead)",
-                COMPILE_SECONDS,
+                part,
+                COMPILE_SECONDS[part],
             )
             return
 
@@ -265,8 +281,14 @@ class RolloutKernel:
         steps = np.ascontiguousarray(batch.steps[live], dtype=np.int64)
         times = np.ascontiguousarray(batch.time[live], dtype=np.float64)
         saved = (words.copy(), tim.copy())
-        fn = _rollouts_parallel if use_parallel(live.size, self.parallel) else _rollouts_serial
-        _notice_compile(fn)
+        left = st.horizon - int(steps.min()) if steps.size else 0
+        per_row = max(1, left if limit < 0 else min(limit, left))
+        fn = (
+            _rollouts_parallel
+            if use_parallel(live.size, per_row, self.parallel)
+            else _rollouts_serial
+        )
+        _notice_compile("rollout kernel", fn)
         ret, disc, code, taken, last, end_disc = fn(
             st, words, tim, steps, times, keys[live], first_arr[live], limit
         )
@@ -319,8 +341,8 @@ def random_episodes(
     st = task_for(engine)
     keys = np.ascontiguousarray(keys, dtype=np.uint64)
     words, tim = S.initial(st, keys.size)
-    fn = _episodes_parallel if use_parallel(keys.size, parallel) else _episodes_serial
-    _notice_compile(fn)
+    fn = _episodes_parallel if use_parallel(keys.size, st.horizon, parallel) else _episodes_serial
+    _notice_compile("rollout kernel", fn)
     ret, code, taken, times = fn(st, keys, words, tim)
     failed = np.flatnonzero(code == S.CHAINING)
     if failed.size:

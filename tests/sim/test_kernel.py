@@ -296,17 +296,54 @@ def test_a_missing_cache_gives_one_compile_notice(
 
     engine = FastEngine(load_task(DOMAINS / "toolbox.rules"))
     random_episodes(engine, stream_keys(1, 4))  # compiled and cached by now
-    monkeypatch.setattr(K, "_NOTICED", False)
+    monkeypatch.setattr(K, "_NOTICED", set())
     with caplog.at_level("WARNING", logger="relplan"):
         random_episodes(engine, stream_keys(2, 4))
     assert not [r for r in caplog.records if r.name == "relplan"]  # cached: no notice
-    monkeypatch.setattr(K, "_NOTICED", False)
+    monkeypatch.setattr(K, "_NOTICED", set())
     monkeypatch.setattr(K.os.path, "exists", lambda path: False)  # as if nothing were cached
     with caplog.at_level("WARNING", logger="relplan"):
         random_episodes(engine, stream_keys(3, 4))
         random_episodes(engine, stream_keys(4, 4))
     notices = [r.getMessage() for r in caplog.records if r.name == "relplan"]
     assert notices == [
-        "compiling the rollout kernel, once per installation, ~40 s "
+        f"compiling the rollout kernel, once per installation, "
+        f"~{K.COMPILE_SECONDS['rollout kernel']} s of CPU "
         "(run `relplan warmup` to do it ahead)"
     ]
+
+
+def test_the_parallel_region_is_used_only_for_enough_work(monkeypatch) -> None:
+    from relplan.sim import kernel as K
+
+    monkeypatch.setattr(K, "get_num_threads", lambda: 2)
+    assert not K.use_parallel(10, 100, None)  # mc at N = 10, to the horizon: 1,000 decisions
+    assert K.use_parallel(100, 100, None)  # mc at N = 100: 10,000
+    assert not K.use_parallel(100, 5, None)  # the same rollouts cut at depth 5
+    assert not K.use_parallel(3, 10_000, None)  # fewer than two rows per thread
+    assert K.use_parallel(1, 1, True) and not K.use_parallel(10**6, 100, False)  # as asked
+    monkeypatch.setattr(K, "get_num_threads", lambda: 1)
+    assert not K.use_parallel(10**6, 100, None)
+
+
+def test_the_kernel_sizes_a_batch_by_its_depth_and_the_horizon_left(monkeypatch) -> None:
+    from relplan.sim import kernel as K
+
+    seen: list[tuple[int, int]] = []
+    real = K.use_parallel
+
+    def spy(rows: int, per_row: int, parallel: bool | None) -> bool:
+        seen.append((rows, per_row))
+        return real(rows, per_row, parallel)
+
+    monkeypatch.setattr(K, "use_parallel", spy)
+    engine = FastEngine(load_task(DOMAINS / "toolbox-horizon.rules"))  # horizon 100
+    root = engine.reset(1, np.random.default_rng(0))
+    kernel = RolloutKernel(engine)
+    kernel.run(root.take(np.zeros(16, dtype=np.int64)), stream_keys(3, 16), None, 5, 0)
+    kernel.run(root.take(np.zeros(16, dtype=np.int64)), stream_keys(3, 16), None, 5, 2)
+    late = root.take(np.zeros(16, dtype=np.int64))
+    late.steps[:] = 90
+    kernel.run(late, stream_keys(3, 16), None, None, 0)
+    random_episodes(engine, stream_keys(4, 6))
+    assert seen == [(16, 5), (16, 3), (16, 10), (6, 100)]
