@@ -2,7 +2,7 @@
 
 This is the core of the compiled engine (:mod:`relplan.sim.kernel` runs batches of
 episodes and rollouts with it) and the API other compiled code builds on (the tree
-search of issue 14). Everything below ``# -- compiled`` is an ``@njit`` function that
+search, :mod:`relplan.plan.thts`). Everything below ``# -- compiled`` is an ``@njit`` function that
 other ``@njit`` code can call; without numba they are plain Python with the same results.
 
 **The task**: :func:`step_task` turns a :class:`~relplan.sim.engine.FastEngine` (built
@@ -37,6 +37,7 @@ once per grounded task) into a :class:`StepTask`, a NamedTuple of flat arrays:
 * ``start(st, words, timers, key, sc) -> status``: the start state (``initial`` plus its
   chaining, with ``t = 0``);
 * ``draw(key, t, slot)``: the stream's uniform (:mod:`relplan.sim.streams`);
+  ``stream_key(base, i)``: key ``i`` of the family ``base``;
   ``policy_choice(st, words, idx, key, t) -> d``: the random policy's decision (slot 0),
   -1 when nothing is applicable.
 
@@ -53,22 +54,10 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.sim.engine import FastEngine
+from relplan.sim.jit import HAVE_NUMBA as HAVE_NUMBA
+from relplan.sim.jit import njit
 from relplan.sim.reference import EPS, IDLE_WAIT
 from relplan.sim.streams import GOLDEN, MIX1, MIX2, SLOT_OUTCOME, SLOT_POLICY, SLOT_ROUND0
-
-try:
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # the pure-numpy fallback: the same functions, uncompiled
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        """Without numba: the undecorated function (plain Python, same results)."""
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
 
 LIVE = 0
 SUCCESS = 1
@@ -340,6 +329,15 @@ def draw(key, t, slot):  # pragma: no cover - compiled
     x = (x ^ (x >> _SH27)) * _MIX2
     x = x ^ (x >> _SH31)
     return np.float64(x >> _SH11) * _INV53
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def stream_key(base, i):  # pragma: no cover - compiled
+    """Key ``i`` of the family ``base`` (:func:`relplan.sim.streams.stream_keys`' twin)."""
+    x = np.uint64(base) + (np.uint64(i) + _U1) * _GOLDEN
+    x = (x ^ (x >> _SH30)) * _MIX1
+    x = (x ^ (x >> _SH27)) * _MIX2
+    return x ^ (x >> _SH31)
 
 
 @njit(cache=True, nogil=True)

@@ -114,7 +114,8 @@ def test_chance_node_has_one_child_per_outcome(tiny):
         ch = tree.sibling[ch]
     assert len(children) == 2  # heads and tails, keyed by the resulting state
     heads, tails = tiny.fact_index["(heads A)"], tiny.fact_index["(tails A)"]
-    assert sorted((bool(tree.facts[c, heads]), bool(tree.facts[c, tails])) for c in children) == [
+    states = [planner.node_state(c).facts[0] for c in children]
+    assert sorted((bool(f[heads]), bool(f[tails])) for f in states) == [
         (False, True),
         (True, False),
     ]
@@ -131,6 +132,9 @@ def test_tree_is_reused_for_the_actual_outcome(toolbox):
     sim.step(bs, np.array([d.action]), rng)
     d2 = planner.plan(bs, rng)
     assert d2.info["reused_simulations"] > 0
+    kept = planner.node_state(planner.root)  # the engine's state, through the tree's words
+    for f in ("facts", "timers", "time", "steps", "last"):
+        assert np.array_equal(getattr(kept, f), getattr(bs, f)), f
     assert planner.tree.n[planner.root] >= 60 + d2.info["reused_simulations"]
     fresh = THTSPlanner(toolbox, THTSOptions(rollouts=60, reuse=False))
     fresh.plan(bs, rng)
@@ -233,8 +237,11 @@ goal { (on A) (go A)! }
 
 
 def test_beats_random_on_toolbox(toolbox):
-    thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 10, seed=2)
-    rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=10, seed=2)
+    # thts at N = 100 succeeds in about half the episodes (0.50 and 0.57 over 30 episodes of
+    # seeds 2 and 3), random play in 7-10 %: over 30 episodes the difference's standard
+    # error is about 0.10, so a margin of 0.2 leaves two of them (10 episodes left one)
+    thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 30, seed=2)
+    rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=30, seed=2)
     assert thts.success_rate >= rnd.success_rate + 0.2
 
 
@@ -294,9 +301,8 @@ def test_relaxation_dead_ends_are_labelled_solved():
     tree, size = planner.tree, int(planner.tree.size[0])
     labelled = tree.solved[:size] & (tree.flag[:size] == RUNNING) & (tree.cn0[:size] < 0)
     assert labelled.any()  # live states proven dead by h_max = inf, never expanded
-    bs = planner.sim.reset(1, np.random.default_rng(0))
     i = int(np.flatnonzero(labelled)[0])
-    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
+    bs = planner.node_state(i)
     assert h.dead_ends(bs)[0] and tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]
 
 
@@ -313,8 +319,39 @@ def test_a_reached_state_labelled_dead_still_gets_a_decision(toolbox):
     ]
     i = leaves[0]
     tree.solved[i] = True  # as a dead-end label leaves it: solved, never expanded
-    bs = start.copy()
-    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
-    bs.last[0], bs.time[0] = tree.last[i], tree.time[i]
+    bs = planner.node_state(i)
     d = planner.plan(bs, np.random.default_rng(1))  # was: "no applicable decision"
     assert d.applicable.any() and d.rollouts == 5
+
+
+def test_a_trial_simulates_on_the_engine_s_counter_streams(tiny):
+    """Trial 0 of a search draws from stream key 0 of a family drawn from the planner's
+    generator: its first pick (all decisions untried) is slot 0 at step counter 1, its
+    transition the engine's step on that key, exactly."""
+    from relplan.sim.streams import (
+        SLOT_POLICY,
+        CounterDraws,
+        base_from,
+        counter,
+        stream_keys,
+        uniforms,
+    )
+
+    planner = THTSPlanner(tiny, THTSOptions(rollouts=1, reuse=False))
+    start = _start(tiny)
+    rng = np.random.default_rng(5)
+    key = stream_keys(base_from(np.random.default_rng(5)), 1)
+    planner.plan(start, rng)
+    tree, root = planner.tree, planner.root
+    applicable = np.flatnonzero(planner.sim.applicable(start)[0])
+    u = uniforms(key, counter(1, SLOT_POLICY))[0]
+    j = int(np.flatnonzero(tree.c_n[tree.cn0[root] : tree.cn0[root] + tree.ncn[root]])[0])
+    j += int(tree.cn0[root])
+    a = int(tree.c_action[j])
+    assert a == applicable[int(u * applicable.size)]
+    expected = start.copy()
+    reward = planner.sim.step(expected, np.array([a]), CounterDraws(key, expected.steps + 1))
+    child = planner.node_state(int(tree.c_child[j]))
+    for f in ("facts", "timers", "time", "steps", "success", "dead_end"):
+        assert np.array_equal(getattr(child, f), getattr(expected, f)), f
+    assert tree.reward[tree.c_child[j]] == reward[0]

@@ -7,8 +7,9 @@ The THTS framework, as PROST splits it, with each part in its own module:
 - :mod:`.select` — action selection: untried decisions first, then UCB1 with the reward
   scale normalised by the range of returns seen;
 - outcome selection — by sampling: the decision is simulated on the node's state
-  (:mod:`.step`, the engine's own per-row functions, so durations and WAIT are the
-  engine's) and the child of the resulting state is followed;
+  (:mod:`.step`: the compiled engine's own per-state step, :mod:`relplan.sim.step`, on
+  its counter-based streams, so durations, WAIT and draws are the engine's) and the child
+  of the resulting state is followed;
 - :mod:`.backup` — Monte-Carlo (mean) or MaxUCT (partial Bellman: max over decisions,
   sampled expectation over outcomes), with solved labels for terminal and deterministic
   subtrees;
@@ -19,8 +20,10 @@ The THTS framework, as PROST splits it, with each part in its own module:
 - :mod:`.planner` — budget (trials or seconds per decision), tree reuse between real
   steps, the Decision.
 
-The hot loop is compiled with numba (``cache=True``). Without numba the same functions run
-as plain Python (same results, far slower); see docs/planners.md.
+The hot loop is compiled with numba (``cache=True``); the step and the rollout are the
+engine's compiled functions, called rather than inlined, so the search's own code is
+small and compiles in seconds. Without numba the same functions run as plain Python (same
+results, far slower); see docs/planners.md.
 """
 
 from relplan.plan.thts.options import THTSOptions

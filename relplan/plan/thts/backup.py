@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.select import MAXUCT, q_estimate
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -25,7 +25,8 @@ import numpy as np
 from relplan.ground.task import GroundTask
 from relplan.plan.relaxation import RelaxedTables, Scratch, evaluate_in, new_scratch
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
-from relplan.sim.kernel import njit
+from relplan.plan.thts.step import unpack
+from relplan.sim.jit import njit
 
 
 class Relaxed(NamedTuple):
@@ -73,10 +74,13 @@ def no_relaxed() -> Relaxed:
 
 
 @njit(cache=True, nogil=True)
-def relaxed_value(rx, facts, timers, b, steps):  # pragma: no cover - compiled
-    """(value, dead): the heuristic's value of row ``b`` and whether h = inf there."""
-    h = evaluate_in(rx.tables, rx.scratch, facts[b], timers[b], rx.code[0])
+def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
+    into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
+    h = inf there."""
+    unpack(st, words, timers, facts, ftimers)
+    h = evaluate_in(rx.tables, rx.scratch, facts, ftimers, rx.code[0])
     h_time = 0.0
     if rx.timed[0] and np.isfinite(h):
-        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts[b], timers[b], rx.code[0])
+        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
     return value_of(rx.params, h, h_time, steps), np.isinf(h)

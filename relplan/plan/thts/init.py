@@ -16,9 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.compiled_h import relaxed_value
-from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
+from relplan.plan.thts.step import RUNNING, STUCK, step_node
 from relplan.plan.thts.tree import add_chance_nodes
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
+from relplan.sim.step import applicable_list
 
 INIT_NONE = 0
 INIT_HEURISTIC = 1
@@ -29,12 +30,12 @@ CHAINING = 2
 
 
 @njit(cache=True, nogil=True, inline="always")
-def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult):  # pragma: no cover
-    """Queue row ``b``'s state for the heuristic: value = base + mult · V̂(state)."""
+def push_entry(wv, words, timers, time, steps, last, kind, ref, base, mult):  # pragma: no cover
+    """Queue the state for the heuristic: value = base + mult · V̂(state)."""
     e = wv.n_e[0]
     wv.n_e[0] = e + 1
-    wv.e_facts[e, :] = facts[b, :]
-    wv.e_timers[e, :] = timers[b, :]
+    wv.e_words[e, :] = words
+    wv.e_timers[e, :] = timers
     wv.e_time[e] = time
     wv.e_steps[e] = steps
     wv.e_last[e] = last
@@ -45,43 +46,44 @@ def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult): 
 
 
 @njit(cache=True, nogil=True)
-def init_node(tree, kt, node, wv, init_visits, rng, pcg, jumps, scratch, rx):  # pragma: no cover
-    """Expand ``node`` and value one sampled successor per decision: with the compiled
-    relaxation heuristic ``rx`` at once, else queued for the Python heuristic."""
-    c = applicable_row(kt, tree.facts, node, wv.app)
+def init_node(tree, st, node, wv, init_visits, key, sc, rx):  # pragma: no cover
+    """Expand ``node`` and value one sampled successor per decision (all on the trial's
+    stream ``key`` at the node's step counter: common random numbers across decisions):
+    with the compiled relaxation heuristic ``rx`` at once, else queued for the Python
+    heuristic."""
+    c = applicable_list(st, tree.words[node], wv.idx)
     if c == 0:
         tree.flag[node] = STUCK
         tree.solved[node] = True
         tree.v[node] = 0.0
         return OK
-    add_chance_nodes(tree, node, wv.app)
-    rf, rt = wv.row_f, wv.row_t
+    add_chance_nodes(tree, node, wv.idx, c)
+    rw, rt = wv.row_w[1], wv.row_t[1]
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
-        rf[1, :] = tree.facts[node, :]
-        rt[1, :] = tree.timers[node, :]
+        rw[:] = tree.words[node]
+        rt[:] = tree.timers[node]
         a = tree.c_action[j]
-        r, flag, dur, rnd = step_row(kt, rf, rt, 1, tree.steps[node], a, rng, pcg, jumps, scratch)
+        r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)
         if flag < 0:
             return CHAINING
         tree.c_det[j] = 0 if rnd else 1
         tree.c_init_n[j] = init_visits
         tree.c_init[j] = r
         if flag == RUNNING and rx.code[0] >= 0:
-            hv, _ = relaxed_value(rx, rf, rt, 1, tree.steps[node] + 1)
-            tree.c_init[j] = r + kt.gamma * hv
+            hv, _ = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, tree.steps[node] + 1)
+            tree.c_init[j] = r + st.gamma * hv
         elif flag == RUNNING:
             push_entry(
                 wv,
-                rf,
+                rw,
                 rt,
-                1,
                 tree.time[node] + dur,
                 tree.steps[node] + 1,
                 a,
                 KIND_INIT,
                 j,
                 r,
-                kt.gamma,
+                st.gamma,
             )
     if rx.code[0] >= 0:  # valued already: the node's value is its best decision's
         best = -np.inf

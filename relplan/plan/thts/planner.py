@@ -1,7 +1,7 @@
 """The THTS planner: the Python side of the compiled search (budget, tree reuse, Decision).
 
-The search itself runs in numba-compiled code (:mod:`.search`) on the kernel's tables of
-the task (:func:`relplan.sim.kernel_pcg.compile_task`). This class keeps the tree between
+The search itself runs in numba-compiled code (:mod:`.search`) on the compiled engine's
+tables of the task (:class:`relplan.sim.step.StepTask`). This class keeps the tree between
 real steps, runs the budget (trials, or seconds in chunks of trials timed from here),
 calls a Python :class:`~relplan.plan.heuristic.Heuristic` once per wave when one is
 needed, and turns the root's statistics into a :class:`~relplan.plan.protocol.Decision`.
@@ -22,15 +22,14 @@ from relplan.plan.thts import search as S
 from relplan.plan.thts.compiled_h import no_relaxed, relaxed_for
 from relplan.plan.thts.options import THTSOptions
 from relplan.plan.thts.select import MAXUCT, MC
-from relplan.plan.thts.step import make_scratch
+from relplan.plan.thts.step import DEAD_END, STUCK, SUCCESS, TRUNCATED
 from relplan.plan.thts.tree import Tree, add_root, compact, find_reached, grow, make_tree
 from relplan.sim import reference as R
+from relplan.sim import step as ST
 from relplan.sim.batch import BatchState, Simulator
 from relplan.sim.engine import FastEngine
-from relplan.sim.kernel_pcg import _MASK64, HAVE_NUMBA, RolloutKernel, _pcg_jumps
-from relplan.sim.reference import ChainingError
-
-_RECENT_ROUNDS = 8
+from relplan.sim.kernel import HAVE_NUMBA, _chaining_error, _notice_compile, task_for
+from relplan.sim.streams import base_from
 
 
 class THTSPlanner:
@@ -61,7 +60,7 @@ class THTSPlanner:
         if not isinstance(sim, FastEngine):
             raise ValueError("thts needs the fast engine's tables (the reference cannot serve it)")
         self.sim = sim
-        self.kt = RolloutKernel(sim).kt
+        self.st = st = task_for(sim)
         # a relaxation heuristic runs inside the compiled search (values and dead-end
         # labels); any other is asked, once per wave, where a value is wanted: truncated
         # leaves or initialisation
@@ -84,17 +83,39 @@ class THTSPlanner:
             self.wave = max(1, round(math.sqrt(opts.rollouts)))
         else:
             self.wave = 1
-        d = self.kt.n_decisions
+        d = st.n_decisions
         entries = self.wave * (d if opts.init == "heuristic" else 1)
-        self.wv = S.make_wave(self.kt.n_facts, d, self.wave, self.kt.horizon, max(entries, d))
-        self.scratch = make_scratch(self.kt)
-        self.tree: Tree = make_tree(self.kt.n_facts)
+        self.wv = S.make_wave(st, self.wave, max(entries, d))
+        self.scratch = ST.scratch_for(st)
+        self.tree: Tree = self._empty_tree()
         self.root = -1
         self.reused = 0
 
+    def _empty_tree(self) -> Tree:
+        return make_tree(self.st.n_words, self.st.n_timers)
+
     def reset(self) -> None:
-        self.tree = make_tree(self.kt.n_facts)
+        self.tree = self._empty_tree()
         self.root = -1
+
+    def node_state(self, node: int) -> BatchState:
+        """Decision node ``node``'s state as a one-row batch (facts, timers, time, steps,
+        last decision; the end flags from its flag)."""
+        tree = self.tree
+        facts = np.empty((1, self.st.n_facts), dtype=bool)
+        timers = np.empty((1, self.st.n_facts))
+        ST.decode(self.st, tree.words[node : node + 1], tree.timers[node : node + 1], facts, timers)
+        flag = int(tree.flag[node])
+        return BatchState(
+            facts=facts,
+            timers=timers,
+            time=tree.time[node : node + 1].copy(),
+            steps=tree.steps[node : node + 1].copy(),
+            last=tree.last[node : node + 1].copy(),
+            success=np.array([flag == SUCCESS]),
+            dead_end=np.array([flag == DEAD_END]),
+            truncated=np.array([flag in (TRUNCATED, STUCK)]),
+        )
 
     # -- one real step ----------------------------------------------------------------
 
@@ -110,86 +131,80 @@ class THTSPlanner:
         return self._decision(rng, trials)
 
     def _set_root(self, row: BatchState) -> None:
-        facts = np.ascontiguousarray(row.facts, dtype=np.bool_)
-        timers = np.ascontiguousarray(row.timers, dtype=np.float64)
+        words, timers = ST.encode(self.st, row.facts, row.timers)
+        words, timers = words[0], timers[0]
         steps = int(row.steps[0])
         if self.options.reuse and self.root >= 0:
-            node = int(find_reached(self.tree, self.root, facts, timers, steps))
+            node = int(find_reached(self.tree, self.root, words, timers, steps))
             # a node labelled solved before it was ever expanded (a dead end the relaxation
             # proved) has no decisions to recommend: the episode goes on, so start afresh
             if node >= 0 and not (self.tree.solved[node] and self.tree.cn0[node] < 0):
                 self.tree, self.root = compact(self.tree, node)
                 return
-        self.tree = make_tree(self.kt.n_facts)
+        self.tree = self._empty_tree()
         self.root = int(
-            add_root(self.tree, facts, timers, float(row.time[0]), steps, int(row.last[0]))
+            add_root(self.tree, words, timers, float(row.time[0]), steps, int(row.last[0]))
         )
 
     def _search(self, rng: np.random.Generator, n: int, limit: float | None) -> int:
-        """Run trials until ``n`` are done (or ``limit`` seconds have passed); the count."""
-        pcg, state = _pcg_of(rng)
-        jumps = _pcg_jumps(pcg) if pcg.size else np.empty((0, 4), dtype=np.uint64)
+        """Run trials until ``n`` are done (or ``limit`` seconds have passed); the count.
+        Trial ``i`` draws from stream key ``i`` of a family drawn from ``rng`` (one 64-bit
+        draw; :mod:`relplan.plan.thts.step`)."""
+        base = np.uint64(base_from(rng))
+        self.wv.trial[0] = 0
         done = 0
         start = time.perf_counter()
         chunk = 1
-        try:
-            while not self.tree.solved[self.root]:
-                if limit is None:
-                    want = n - done
-                    if want <= 0:
-                        break
-                else:
-                    now = time.perf_counter()
-                    if done > 0 and now - start >= limit:
-                        break
-                    if done > 0:
-                        per = (now - start) / done
-                        chunk = int(min(max(1, (start + limit - now) / per / 2), 4 * chunk + 1))
-                    want = chunk
-                done += self._trials(want, rng, pcg, jumps)
-        finally:
-            if state is not None:
-                state["state"]["state"] = (int(pcg[0]) << 64) | int(pcg[1])
-                rng.bit_generator.state = state
+        while not self.tree.solved[self.root]:
+            if limit is None:
+                want = n - done
+                if want <= 0:
+                    break
+            else:
+                now = time.perf_counter()
+                if done > 0 and now - start >= limit:
+                    break
+                if done > 0:
+                    per = (now - start) / done
+                    chunk = int(min(max(1, (start + limit - now) / per / 2), 4 * chunk + 1))
+                want = chunk
+            done += self._trials(want, base)
         return done
 
-    def _trials(self, want: int, rng, pcg, jumps) -> int:
+    def _trials(self, want: int, base: np.uint64) -> int:
         """Up to ``want`` trials (fewer if the root gets solved); grows the pools as needed."""
-        d = self.kt.n_decisions
+        d = self.st.n_decisions
         done = 0
+        _notice_compile("tree search", S.run_trials, S.descend_wave)
         while done < want and not self.tree.solved[self.root]:
             size = self.tree.size
             self.tree = grow(self.tree, int(size[0]) + 2, int(size[1]) + 2 * d + 1)
             if self.heuristic is None:
                 k, status = S.run_trials(
                     self.tree,
-                    self.kt,
+                    self.st,
                     self.root,
                     want - done,
                     self.wave,
                     self.wv,
                     self.par,
-                    rng,
-                    pcg,
-                    jumps,
+                    base,
                     self.scratch,
                     self.rx,
                 )
             else:
                 k, status = S.descend_wave(
                     self.tree,
-                    self.kt,
+                    self.st,
                     self.root,
                     min(self.wave, want - done),
                     self.wv,
                     self.par,
-                    rng,
-                    pcg,
-                    jumps,
+                    base,
                     self.scratch,
                     self.rx,
                 )
-                S.finish_wave(self.tree, self.kt, k, self.wv, self._values(), self.par)
+                S.finish_wave(self.tree, self.st, k, self.wv, self._values(), self.par)
             done += int(k)
             if status == S.CHAINING:
                 self._chaining_error()
@@ -204,9 +219,12 @@ class THTSPlanner:
         m = int(wv.n_e[0])
         if m == 0 or self.heuristic is None:
             return np.zeros(1)
+        facts = np.empty((m, self.st.n_facts), dtype=bool)
+        timers = np.empty((m, self.st.n_facts))
+        ST.decode(self.st, wv.e_words[:m], wv.e_timers[:m], facts, timers)
         bs = BatchState(
-            facts=wv.e_facts[:m].copy(),
-            timers=wv.e_timers[:m].copy(),
+            facts=facts,
+            timers=timers,
             time=wv.e_time[:m].copy(),
             steps=wv.e_steps[:m].copy(),
             last=wv.e_last[:m].copy(),
@@ -218,17 +236,13 @@ class THTSPlanner:
         return np.ascontiguousarray(values, dtype=np.float64)
 
     def _chaining_error(self) -> None:
-        last_round = self.scratch[7]
-        top = int(last_round.max())
-        looping = np.flatnonzero(last_round >= top - _RECENT_ROUNDS)
+        sc = self.scratch
         self.reset()
-        raise ChainingError(
-            [self.task.world_rules[i].name for i in looping], int(self.kt.max_chaining)
-        )
+        raise _chaining_error(self.sim, self.st, int(sc.rounds[0]), sc.last_round)
 
     def _decision(self, rng: np.random.Generator, trials: int) -> Decision:
         tree, root = self.tree, self.root
-        d = self.kt.n_decisions
+        d = self.st.n_decisions
         c0, k = int(tree.cn0[root]), int(tree.ncn[root])
         cn = np.arange(c0, c0 + k)
         actions = tree.c_action[cn]
@@ -302,14 +316,3 @@ class THTSPlanner:
                 f"({cost * 1000:.3g} ms measured from the start state): give at least "
                 f"{cost:.2g} s per decision, or a budget in simulations (--rollouts)"
             )
-
-
-def _pcg_of(rng: np.random.Generator):
-    """The kernel's copy of a PCG64 generator's state (empty for other bit generators)."""
-    bits = rng.bit_generator
-    if type(bits) is not np.random.PCG64:
-        return np.empty(0, dtype=np.uint64), None
-    state = bits.state
-    s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
-    pcg = np.array([s >> 64, s & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
-    return pcg, state

@@ -31,9 +31,10 @@ from relplan.plan.thts.backup import backup_trial
 from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
-from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, random_rollout, step_row
+from relplan.plan.thts.step import RUNNING, STUCK, rollout, step_node
 from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
+from relplan.sim.step import applicable_list, stream_key
 
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
 
@@ -50,8 +51,8 @@ class Wave(NamedTuple):
     leaf: np.ndarray  # (W,) int64 the decision node the trial stopped at
     val: np.ndarray  # (W,) float64 the leaf's value from the trial's own evaluation
     use_node: np.ndarray  # (W,) bool: take the leaf node's value instead
-    e_facts: np.ndarray  # (E, F) bool states queued for the heuristic
-    e_timers: np.ndarray  # (E, F)
+    e_words: np.ndarray  # (E, W) uint64 states queued for the heuristic
+    e_timers: np.ndarray  # (E, T)
     e_time: np.ndarray  # (E,)
     e_steps: np.ndarray  # (E,) int64
     e_last: np.ndarray  # (E,) int64
@@ -62,22 +63,28 @@ class Wave(NamedTuple):
     n_e: np.ndarray  # (1,) int64 entries queued
     pend: np.ndarray  # (W + 1,) int64 nodes initialised in this wave
     n_pend: np.ndarray  # (1,) int64
-    row_f: np.ndarray  # (2, F) bool scratch states
-    row_t: np.ndarray  # (2, F)
-    app: np.ndarray  # (D,) bool scratch
+    row_w: np.ndarray  # (2, W) uint64 scratch states
+    row_t: np.ndarray  # (2, T)
+    f_row: np.ndarray  # (F,) bool a state unpacked for the relaxation
+    f_timers: np.ndarray  # (F,)
+    idx: np.ndarray  # (D,) int64 applicable decisions
+    trial: np.ndarray  # (1,) int64 trials started in this search (the next stream key)
 
 
-def make_wave(n_facts: int, n_decisions: int, width: int, horizon: int, entries: int) -> Wave:
-    w, e, f = width, max(entries, 1), n_facts
+def make_wave(st, width: int, entries: int) -> Wave:
+    """The work arrays for waves of ``width`` trials and ``entries`` heuristic queries on
+    the :class:`~relplan.sim.step.StepTask` ``st``."""
+    w, e = width, max(entries, 1)
+    nw, nt, f, h = st.n_words, st.n_timers, st.n_facts, st.horizon
     return Wave(
-        path_dn=np.zeros((w, horizon + 1), dtype=np.int64),
-        path_cn=np.zeros((w, horizon + 1), dtype=np.int64),
+        path_dn=np.zeros((w, h + 1), dtype=np.int64),
+        path_cn=np.zeros((w, h + 1), dtype=np.int64),
         path_len=np.zeros(w, dtype=np.int64),
         leaf=np.zeros(w, dtype=np.int64),
         val=np.zeros(w),
         use_node=np.zeros(w, dtype=np.bool_),
-        e_facts=np.zeros((e, f), dtype=np.bool_),
-        e_timers=np.zeros((e, f)),
+        e_words=np.zeros((e, nw), dtype=np.uint64),
+        e_timers=np.zeros((e, nt)),
         e_time=np.zeros(e),
         e_steps=np.zeros(e, dtype=np.int64),
         e_last=np.zeros(e, dtype=np.int64),
@@ -88,24 +95,30 @@ def make_wave(n_facts: int, n_decisions: int, width: int, horizon: int, entries:
         n_e=np.zeros(1, dtype=np.int64),
         pend=np.zeros(w + 1, dtype=np.int64),
         n_pend=np.zeros(1, dtype=np.int64),
-        row_f=np.zeros((2, f), dtype=np.bool_),
-        row_t=np.zeros((2, f)),
-        app=np.zeros(max(n_decisions, 1), dtype=np.bool_),
+        row_w=np.zeros((2, nw), dtype=np.uint64),
+        row_t=np.zeros((2, nt)),
+        f_row=np.zeros(max(f, 1), dtype=np.bool_),
+        f_timers=np.zeros(max(f, 1)),
+        idx=np.zeros(max(st.n_decisions, 1), dtype=np.int64),
+        trial=np.zeros(1, dtype=np.int64),
     )
 
 
 @njit(cache=True, nogil=True)
-def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
-    """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued)."""
-    D = kt.n_decisions
+def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
+    """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued), on
+    stream key ``wv.trial`` of the family ``base``."""
+    D = st.n_decisions
     init = int(par[P_INIT]) == INIT_HEURISTIC
     if tree.size[0] + 1 > tree.n.size or tree.size[1] + 2 * D > tree.c_n.size:
         return FULL
     if wv.n_e[0] + D > wv.e_kind.size or wv.n_pend[0] + 1 > wv.pend.size:
         return FULL
+    key = stream_key(base, wv.trial[0])
+    wv.trial[0] += 1
     backup = int(par[P_BACKUP])
     iv = int(par[P_INIT_VISITS])
-    rf, rt = wv.row_f, wv.row_t
+    rw, rt = wv.row_w[0], wv.row_t[0]
     node = root
     length = 0
     wv.use_node[i] = True
@@ -115,28 +128,30 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
             break
         if tree.cn0[node] < 0:
             if init:
-                status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+                status = init_node(tree, st, node, wv, iv, key, sc, rx)
                 if status != OK:
                     return status
                 break
-            if applicable_row(kt, tree.facts, node, wv.app) == 0:
+            k = applicable_list(st, tree.words[node], wv.idx)
+            if k == 0:
                 tree.flag[node] = STUCK
                 tree.solved[node] = True
                 tree.v[node] = 0.0
                 break
-            add_chance_nodes(tree, node, wv.app)
-        j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, rng, pcg)
+            add_chance_nodes(tree, node, wv.idx, k)
+        t = tree.steps[node] + 1
+        j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, key, t)
         tree.c_virtual[j] += 1
         a = tree.c_action[j]
-        rf[0, :] = tree.facts[node, :]
-        rt[0, :] = tree.timers[node, :]
-        r, flag, dur, rnd = step_row(kt, rf, rt, 0, tree.steps[node], a, rng, pcg, jumps, scratch)
+        rw[:] = tree.words[node]
+        rt[:] = tree.timers[node]
+        r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)
         if flag < 0:
             return CHAINING
         if tree.c_det[j] < 0:
             tree.c_det[j] = 0 if rnd else 1
-        h = state_hash(rf, rt, 0)
-        child = find_child(tree, j, h, rf, rt, 0)
+        h = state_hash(rw, rt)
+        child = find_child(tree, j, h, rw, rt)
         wv.path_dn[i, length] = node
         wv.path_cn[i, length] = j
         length += 1
@@ -145,7 +160,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
             node = child
             continue
         steps = tree.steps[node] + 1
-        child = add_node(tree, rf, rt, 0, tree.time[node] + dur, steps, a, flag, h)
+        child = add_node(tree, rw, rt, tree.time[node] + dur, steps, a, flag, h)
         tree.reward[child] = r
         tree.count[child] = 1
         tree.sibling[child] = tree.c_child[j]
@@ -156,7 +171,7 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
         depth = int(par[P_DEPTH])
         hv = 0.0
         if rx.code[0] >= 0:  # the compiled relaxation: dead-end label, or the leaf's value
-            hv, dead = relaxed_value(rx, rf, rt, 0, steps)
+            hv, dead = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
             if dead:
                 tree.solved[node] = True
                 tree.v[node] = hv
@@ -166,26 +181,23 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
                 wv.val[i] = hv
                 break
         if init:
-            status = init_node(tree, kt, node, wv, iv, rng, pcg, jumps, scratch, rx)
+            status = init_node(tree, st, node, wv, iv, key, sc, rx)
             if status != OK:
                 return status
             break
-        g, disc, rflag, taken, elapsed, last = random_rollout(
-            kt, rf, rt, 0, steps, depth, rng, pcg, jumps, scratch, wv.app
-        )
+        g, disc, rflag, taken, elapsed, last = rollout(st, rw, rt, steps, depth, key, sc, wv.idx)
         if rflag < 0:
             return CHAINING
         if rflag == RUNNING and rx.code[0] >= 0:
-            tail, _ = relaxed_value(rx, rf, rt, 0, steps + taken)
+            tail, _ = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps + taken)
             g += disc * tail
         wv.use_node[i] = False
         wv.val[i] = g
         if rflag == RUNNING and par[P_HAS_H] > 0:
             push_entry(
                 wv,
-                rf,
+                rw,
                 rt,
-                0,
                 tree.time[node] + elapsed,
                 steps + taken,
                 a if last < 0 else last,
@@ -201,12 +213,12 @@ def descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx):  # pragma
 
 
 @njit(cache=True, nogil=True)
-def descend_wave(tree, kt, root, w, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
+def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
     wv.n_e[0] = 0
     wv.n_pend[0] = 0
     for i in range(w):
-        status = descend(tree, kt, root, i, wv, par, rng, pcg, jumps, scratch, rx)
+        status = descend(tree, st, root, i, wv, par, base, sc, rx)
         if status != OK:
             return i, status
         if tree.solved[root]:
@@ -215,9 +227,9 @@ def descend_wave(tree, kt, root, w, wv, par, rng, pcg, jumps, scratch, rx):  # p
 
 
 @njit(cache=True, nogil=True)
-def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
+def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
     """Fill in the heuristic's ``values`` for the queued entries, then back up ``k`` trials."""
-    gamma = kt.gamma
+    gamma = st.gamma
     backup = int(par[P_BACKUP])
     solve = par[P_SOLVE] > 0
     for e in range(wv.n_e[0]):
@@ -249,15 +261,15 @@ def finish_wave(tree, kt, k, wv, values, par):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def run_trials(tree, kt, root, n, w, wv, par, rng, pcg, jumps, scratch, rx):  # pragma: no cover
+def run_trials(tree, st, root, n, w, wv, par, base, sc, rx):  # pragma: no cover
     """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
     truncated rollouts). Returns (trials done, status); stops early once the root is solved."""
     values = np.zeros(1)
     done = 0
     while done < n and not tree.solved[root]:
         m = min(w, n - done)
-        k, status = descend_wave(tree, kt, root, m, wv, par, rng, pcg, jumps, scratch, rx)
-        finish_wave(tree, kt, k, wv, values, par)
+        k, status = descend_wave(tree, st, root, m, wv, par, base, sc, rx)
+        finish_wave(tree, st, k, wv, values, par)
         done += k
         if status != OK:
             return done, status

@@ -20,7 +20,9 @@ import math
 
 import numpy as np
 
-from relplan.sim.kernel_pcg import _draw, njit
+from relplan.sim.jit import njit
+from relplan.sim.step import draw
+from relplan.sim.streams import SLOT_POLICY
 
 MC = 0  # backup codes (see backup.py)
 MAXUCT = 1
@@ -46,8 +48,9 @@ def q_estimate(tree, j, backup, prior):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, inline="always")
-def ucb1(tree, node, exploration, backup, skip_solved, rng, pcg):  # pragma: no cover
-    """The chance node a trial takes from decision node ``node``."""
+def ucb1(tree, node, exploration, backup, skip_solved, key, t):  # pragma: no cover
+    """The chance node a trial takes from decision node ``node``; a random pick (untried
+    decision, tie) draws the choice slot of stream ``key`` at step counter ``t``."""
     c0 = tree.cn0[node]
     k = tree.ncn[node]
     untried = 0
@@ -61,7 +64,7 @@ def ucb1(tree, node, exploration, backup, skip_solved, rng, pcg):  # pragma: no 
     if cand == 0:  # every decision solved (the caller stops at solved nodes): take them all
         skip_solved = False
     if untried > 0:
-        pick = int(_draw(rng, pcg) * untried)
+        pick = int(draw(key, t, SLOT_POLICY) * untried)
         seen = 0
         for j in range(c0, c0 + k):
             if skip_solved and tree.c_solved[j]:
@@ -102,7 +105,7 @@ def ucb1(tree, node, exploration, backup, skip_solved, rng, pcg):  # pragma: no 
         u = q_estimate(tree, j, backup, prior) + exploration * span * math.sqrt(log_total / n_eff)
         if u >= top - tol:
             tied += 1
-    pick = 0 if tied == 1 else int(_draw(rng, pcg) * tied)
+    pick = 0 if tied == 1 else int(draw(key, t, SLOT_POLICY) * tied)
     seen = 0
     for j in range(c0, c0 + k):
         if skip_solved and tree.c_solved[j]:

@@ -1,6 +1,7 @@
 """The search tree as flat node pools (numba-friendly): decision nodes and chance nodes.
 
-A **decision node** holds a state (facts, timers, time, steps, last decision, end flag)
+A **decision node** holds a state (the engine's bit words and timer slots,
+:mod:`relplan.sim.step`; time, steps, last decision, end flag)
 and its statistics (trials through it ``n``, value estimate ``v``, solved label). Its
 chance nodes, one per applicable decision, sit in one contiguous block
 ``cn0 .. cn0 + ncn`` made when the node is expanded. A **chance node** (a state and a
@@ -10,7 +11,7 @@ value estimate ``c_q``, the heuristic's initial value with its weight in virtual
 (``c_virtual``), whether the decision is deterministic from that state (``c_det``: -1
 not yet known, 0 stochastic, 1 deterministic) and its solved label. Its children are the
 decision nodes of the **resulting states** seen so far, a linked list through
-``sibling``, keyed by a hash of facts and timers (compared in full on a hash match);
+``sibling``, keyed by a hash of words and timers (compared in full on a hash match);
 each child records the transition's reward and how often it was sampled (``count``).
 
 Pools grow by doubling (:func:`grow`); between real steps the subtree that is kept is
@@ -24,13 +25,13 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.step import RUNNING
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
 
 
 class Tree(NamedTuple):
     # decision nodes
-    facts: np.ndarray  # (C, F) bool
-    timers: np.ndarray  # (C, F) float64
+    words: np.ndarray  # (C, W) uint64 facts as bits
+    timers: np.ndarray  # (C, T) float64 timer slots
     time: np.ndarray  # (C,) float64
     steps: np.ndarray  # (C,) int64
     last: np.ndarray  # (C,) int64
@@ -64,16 +65,18 @@ class Tree(NamedTuple):
 
 
 _DN = (
-    "facts timers time steps last flag hash n v solved pending cn0 ncn reward count sibling".split()
+    "words timers time steps last flag hash n v solved pending cn0 ncn reward count sibling".split()
 )
 _CN = "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved".split()
 _FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1}
 
 
-def make_tree(n_facts: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
-    """Empty pools for ``dn_cap`` decision and ``cn_cap`` chance nodes."""
+def make_tree(n_words: int, n_timers: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
+    """Empty pools for ``dn_cap`` decision and ``cn_cap`` chance nodes of states with
+    ``n_words`` words and ``n_timers`` timer slots."""
+    width = {"words": n_words, "timers": n_timers}
     dtypes = {
-        "facts": np.bool_,
+        "words": np.uint64,
         "timers": np.float64,
         "time": np.float64,
         "hash": np.uint64,
@@ -89,7 +92,7 @@ def make_tree(n_facts: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
     }
     arrays = {}
     for name in _DN:
-        shape = (dn_cap, n_facts) if name in ("facts", "timers") else (dn_cap,)
+        shape = (dn_cap, width[name]) if name in width else (dn_cap,)
         arrays[name] = np.full(shape, _FILL.get(name, 0), dtype=dtypes.get(name, np.int64))
     for name in _CN:
         arrays[name] = np.full(cn_cap, _FILL.get(name, 0), dtype=dtypes.get(name, np.int64))
@@ -104,7 +107,8 @@ def grow(tree: Tree, dn_need: int, cn_need: int) -> Tree:
     if dn_need <= dn_cap and cn_need <= cn_cap:
         return tree
     new = make_tree(
-        tree.facts.shape[1],
+        tree.words.shape[1],
+        tree.timers.shape[1],
         max(dn_cap, _pow2(dn_need)),
         max(cn_cap, _pow2(cn_need)),
     )
@@ -130,7 +134,9 @@ def compact(tree: Tree, root: int) -> tuple[Tree, int]:
     dn_map[dn_order] = np.arange(d)
     cn_map = np.full(tree.c_n.size, -1, dtype=np.int64)
     cn_map[cn_order] = np.arange(c)
-    new = make_tree(tree.facts.shape[1], max(64, _pow2(2 * d)), max(256, _pow2(2 * c)))
+    new = make_tree(
+        tree.words.shape[1], tree.timers.shape[1], max(64, _pow2(2 * d)), max(256, _pow2(2 * c))
+    )
     for name in _DN:
         getattr(new, name)[:d] = getattr(tree, name)[dn_order]
     for name in _CN:
@@ -174,45 +180,49 @@ def _subtree_order(tree, root):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, inline="always")
-def state_hash(facts, timers, b):  # pragma: no cover - compiled
-    """FNV-1a over the row's facts and the bits of its running timers."""
+def state_hash(words, timers):  # pragma: no cover - compiled
+    """FNV-1a over the state's words and the bits of its running timers."""
     h = np.uint64(14695981039346656037)
     prime = np.uint64(1099511628211)
-    bits = timers[b].view(np.uint64)
-    for f in range(facts.shape[1]):
-        if facts[b, f]:
-            h = (h ^ np.uint64(f + 1)) * prime
-            if bits[f] != 0:
-                h = (h ^ bits[f]) * prime
+    for w in range(words.size):
+        h = (h ^ words[w]) * prime
+    bits = timers.view(np.uint64)
+    for s in range(bits.size):
+        if bits[s] != 0:
+            h = (h ^ np.uint64(s + 1)) * prime
+            h = (h ^ bits[s]) * prime
     return h
 
 
 @njit(cache=True, nogil=True, inline="always")
-def same_state(tree, node, facts, timers, b):  # pragma: no cover - compiled
-    for f in range(facts.shape[1]):
-        if tree.facts[node, f] != facts[b, f] or tree.timers[node, f] != timers[b, f]:
+def same_state(tree, node, words, timers):  # pragma: no cover - compiled
+    for w in range(words.size):
+        if tree.words[node, w] != words[w]:
+            return False
+    for s in range(timers.size):
+        if tree.timers[node, s] != timers[s]:
             return False
     return True
 
 
 @njit(cache=True, nogil=True, inline="always")
-def find_child(tree, cn, h, facts, timers, b):  # pragma: no cover - compiled
-    """The child of chance node ``cn`` holding row ``b``'s state, or -1."""
+def find_child(tree, cn, h, words, timers):  # pragma: no cover - compiled
+    """The child of chance node ``cn`` holding the state ``words``/``timers``, or -1."""
     ch = tree.c_child[cn]
     while ch >= 0:
-        if tree.hash[ch] == h and same_state(tree, ch, facts, timers, b):
+        if tree.hash[ch] == h and same_state(tree, ch, words, timers):
             return ch
         ch = tree.sibling[ch]
     return -1
 
 
 @njit(cache=True, nogil=True, inline="always")
-def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no cover
-    """A new decision node for row ``b``'s state (unexpanded, unlinked); its index."""
+def add_node(tree, words, timers, time, steps, last, flag, h):  # pragma: no cover
+    """A new decision node for the state (unexpanded, unlinked); its index."""
     i = tree.size[0]
     tree.size[0] = i + 1
-    tree.facts[i, :] = facts[b, :]
-    tree.timers[i, :] = timers[b, :]
+    tree.words[i, :] = words
+    tree.timers[i, :] = timers
     tree.time[i] = time
     tree.steps[i] = steps
     tree.last[i] = last
@@ -231,25 +241,22 @@ def add_node(tree, facts, timers, b, time, steps, last, flag, h):  # pragma: no 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def add_chance_nodes(tree, node, app):  # pragma: no cover - compiled
-    """Expand ``node``: one chance node per applicable decision (``app``: (D,) bool)."""
+def add_chance_nodes(tree, node, idx, k):  # pragma: no cover - compiled
+    """Expand ``node``: one chance node per applicable decision (``idx[:k]``)."""
     c0 = tree.size[1]
-    k = 0
-    for d in range(app.size):
-        if app[d]:
-            j = c0 + k
-            tree.c_action[j] = d
-            tree.c_n[j] = 0
-            tree.c_virtual[j] = 0
-            tree.c_w[j] = 0.0
-            tree.c_best[j] = -np.inf
-            tree.c_q[j] = 0.0
-            tree.c_init[j] = 0.0
-            tree.c_init_n[j] = 0
-            tree.c_child[j] = -1
-            tree.c_det[j] = -1
-            tree.c_solved[j] = False
-            k += 1
+    for i in range(k):
+        j = c0 + i
+        tree.c_action[j] = idx[i]
+        tree.c_n[j] = 0
+        tree.c_virtual[j] = 0
+        tree.c_w[j] = 0.0
+        tree.c_best[j] = -np.inf
+        tree.c_q[j] = 0.0
+        tree.c_init[j] = 0.0
+        tree.c_init_n[j] = 0
+        tree.c_child[j] = -1
+        tree.c_det[j] = -1
+        tree.c_solved[j] = False
     tree.size[1] = c0 + k
     tree.cn0[node] = c0
     tree.ncn[node] = k
@@ -257,22 +264,20 @@ def add_chance_nodes(tree, node, app):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def add_root(tree, facts, timers, time, steps, last):  # pragma: no cover - compiled
-    """A new root for the one-row state ``facts[0]``, ``timers[0]`` (not done)."""
-    return add_node(
-        tree, facts, timers, 0, time, steps, last, RUNNING, state_hash(facts, timers, 0)
-    )
+def add_root(tree, words, timers, time, steps, last):  # pragma: no cover - compiled
+    """A new root for the state ``words``/``timers`` (not done)."""
+    return add_node(tree, words, timers, time, steps, last, RUNNING, state_hash(words, timers))
 
 
 @njit(cache=True, nogil=True)
-def find_reached(tree, root, facts, timers, steps):  # pragma: no cover - compiled
-    """The root's grandchild holding the one-row state (the state the episode reached), or -1."""
-    h = state_hash(facts, timers, 0)
+def find_reached(tree, root, words, timers, steps):  # pragma: no cover - compiled
+    """The root's grandchild holding the state the episode reached, or -1."""
+    h = state_hash(words, timers)
     c0 = tree.cn0[root]
     if c0 < 0:
         return -1
     for j in range(c0, c0 + tree.ncn[root]):
-        ch = find_child(tree, j, h, facts, timers, 0)
+        ch = find_child(tree, j, h, words, timers)
         if ch >= 0 and tree.steps[ch] == steps:
             return ch
     return -1
