@@ -1,14 +1,17 @@
-"""Random-rollout throughput of the fast engine against the reference interpreter.
+"""Random-rollout throughput of the compiled and the numpy engine against the reference interpreter.
 
     python benchmarks/bench_engine.py            # full run (about a minute)
     python benchmarks/bench_engine.py --quick    # fewer repetitions
     python benchmarks/bench_engine.py --json out.json
 
 Decision steps per second on domains/toolbox-horizon.rules (episodes run to the goal or
-the 100-decision horizon): the fast engine at batch 1, 64 and 1024 and the reference
-interpreter, both through the batch protocol (ReferenceBatch, as a planner would drive
-it) and as a bare loop over reference.step, all in one run, so that the ratios compare
-like with like on a noisy shared machine. A decision step is one row taking one
+the 100-decision horizon): the compiled engine (:func:`relplan.sim.kernel.random_episodes`:
+the per-state step of :mod:`relplan.sim.step` on bit-word states, one counter-based stream
+per episode, serial and on all threads; what ``relplan simulate`` runs when numba is
+installed), the numpy fast engine at batch 1, 64 and 1024 and the reference interpreter,
+both through the batch protocol (ReferenceBatch, as a planner would drive it) and as a
+bare loop over reference.step, all in one run, so that the ratios compare like with like on
+a noisy shared machine. A decision step is one row taking one
 decision; the time includes the random policy (applicable(), a uniform choice) and
 step(). Throughput is reported per wall second and per CPU second of this process (the
 latter is steadier when other processes compete for the cores). BLAS is pinned to one
@@ -46,6 +49,8 @@ from relplan.sim import reference as R  # noqa: E402
 from relplan.sim.batch import ReferenceBatch, Simulator  # noqa: E402
 from relplan.sim.engine import ConjunctionMatrix, FastEngine  # noqa: E402
 from relplan.sim.episodes import random_decisions  # noqa: E402
+from relplan.sim.kernel import HAVE_NUMBA, random_episodes  # noqa: E402
+from relplan.sim.streams import stream_keys  # noqa: E402
 
 DOMAINS = Path(__file__).resolve().parents[1] / "domains"
 TARGET_STEPS = 1_000_000
@@ -63,6 +68,24 @@ def rollouts(sim: Simulator, batch: int, min_steps: int, seed: int = 0) -> dict[
             live = int((~bs.done).sum())
             sim.step(bs, random_decisions(sim.applicable(bs), rng), rng)
             steps += live
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {
+        "steps": steps,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "steps_per_s": steps / wall,
+        "steps_per_cpu_s": steps / max(cpu, 1e-9),
+    }
+
+
+def compiled(engine: FastEngine, min_steps: int, parallel: bool) -> dict[str, float]:
+    """The compiled engine's random episodes (loaded or compiled first, not timed)."""
+    random_episodes(engine, stream_keys(1, 16), parallel)
+    steps, base = 0, 2
+    wall, cpu = time.perf_counter(), time.process_time()
+    while steps < min_steps:
+        steps += int(random_episodes(engine, stream_keys(base, 4096), parallel).decisions.sum())
+        base += 1
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return {
         "steps": steps,
@@ -192,6 +215,12 @@ def main() -> int:
     tracemalloc.stop()
     direct |= {"engine": "reference, bare", "batch": 1, "peak_mib": bare_peak}
     rows.insert(1, direct)
+    if HAVE_NUMBA:
+        engine = FastEngine(task)
+        for parallel in (False, True):
+            r = compiled(engine, int(8_000_000 * scale), parallel)
+            name = "compiled, all thr" if parallel else "compiled, 1 thr"
+            rows.append(r | {"engine": name, "batch": 4096, "peak_mib": float("nan")})
     ref = rows[0]
     print()
     print(

@@ -1,5 +1,5 @@
-"""Planning speed: time per decision of `mc` (and `uct`) on the numba kernel, the fast engine and
-the reference.
+"""Planning speed: time per decision of `mc` (and `uct`) on the compiled engine, the numpy
+engine and the reference; the first-call compile times of mc and thts.
 
     python benchmarks/bench_planner.py            # full run (a few minutes on 2 shared cores)
     python benchmarks/bench_planner.py --quick    # fewer decisions, smaller N on the reference
@@ -9,11 +9,14 @@ Measured, in one run so that the ratios compare like with like on a noisy machin
 
 - mc at N = 10, 100, 1000 rollouts per decision on toolbox-horizon.rules (rollouts run to
   the goal or the 100-decision horizon, as the C++ original) and on toolbox.rules (rollouts
-  also stop at dead ends), with the rollouts in the numba kernel (``engine="numba"``, what
-  ``auto`` uses when numba is installed) and in the numpy loop on the fast engine
-  (``engine="fast"``), and the speed-up;
-- the numba kernel's first call, separately: compiling into an empty cache (in a child
-  process with its own NUMBA_CACHE_DIR) and loading the cached code (in this process);
+  also stop at dead ends), with the rollouts in the compiled engine
+  (:mod:`relplan.sim.kernel` on the per-state step of :mod:`relplan.sim.step`, bit-word
+  states, counter-based streams, rows on all threads when the batch is worth it;
+  ``engine="numba"``, what ``auto`` uses when numba is installed) and in the numpy loop on
+  the fast engine (``engine="fast"``, the same streams), and the speed-up;
+- the first planning call of mc and of thts, separately: compiling into an empty cache and
+  loading the cached code, each in child processes with their own NUMBA_CACHE_DIR (CPU
+  seconds: what the compile notice of :data:`relplan.sim.kernel.COMPILE_SECONDS` says);
 - the same planner driven by the reference interpreter (smaller N), and the ratio;
 - uct at N = 100 on toolbox.rules (per-simulation Python tree code, batched in waves);
 - 100 episodes of mc at N = 100 on toolbox.rules, wall time, with the kernel and without.
@@ -33,8 +36,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-import numpy as np
 
 from relplan.ground import ground
 from relplan.lang.load import load_file
@@ -67,32 +68,41 @@ from pathlib import Path
 from relplan.ground import ground
 from relplan.lang.load import load_file
 from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.plan.thts import THTSOptions, THTSPlanner
 task = ground(load_file(Path({path!r})).domain)
-planner = MCPlanner(task, MCOptions(rollouts=10), engine="numba")
-row = planner.rollouts.sim.reset(1, np.random.default_rng(0))
-t = time.perf_counter()
+if {planner!r} == "mc":
+    planner = MCPlanner(task, MCOptions(rollouts=10), engine="numba")
+else:
+    planner = THTSPlanner(task, THTSOptions(rollouts=10))
+sim = planner.rollouts.sim if {planner!r} == "mc" else planner.sim
+row = sim.reset(1, np.random.default_rng(0))
+t, c = time.perf_counter(), time.process_time()
 planner.plan(row, np.random.default_rng(0))
-print(time.perf_counter() - t)
+print(time.perf_counter() - t, time.process_time() - c)
 """
 
 
-def first_call_seconds(task, path: Path) -> dict[str, float]:
-    """The kernel's first call: compiled into an empty cache (child process), and loaded
-    from the cache (this process; later calls in the process pay neither)."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        cold = subprocess.run(
-            [sys.executable, "-c", _FIRST_CALL.format(path=str(path))],
-            env=env,
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-    planner = MCPlanner(task, MCOptions(rollouts=10), engine="numba")
-    row = planner.rollouts.sim.reset(1, np.random.default_rng(0))
-    t = time.perf_counter()
-    planner.plan(row, np.random.default_rng(0))
-    return {"compile_s": float(cold.stdout.split()[-1]), "cached_s": time.perf_counter() - t}
+def _child(code: str, env: dict[str, str]) -> list[float]:
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+    )
+    return [float(x) for x in out.stdout.split()[-2:]]
+
+
+def first_call_seconds(path: Path) -> dict[str, float]:
+    """The first planning call of mc (the rollout kernel) and of thts (the tree search, the
+    step and the rollout it calls), each compiled into an empty cache and then loaded from
+    it, in child processes with their own NUMBA_CACHE_DIR: wall and CPU seconds."""
+    figures: dict[str, float] = {}
+    for planner in ("mc", "thts"):
+        code = _FIRST_CALL.format(path=str(path), planner=planner)
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NUMBA_NUM_THREADS": "1"}
+            wall, cpu = _child(code, env)  # compiles
+            figures[f"{planner}_compile_s"], figures[f"{planner}_compile_cpu_s"] = wall, cpu
+            wall, cpu = _child(code, env)  # loads
+            figures[f"{planner}_cached_s"], figures[f"{planner}_cached_cpu_s"] = wall, cpu
+    return figures
 
 
 def main() -> None:
@@ -118,13 +128,15 @@ def main() -> None:
 
     first_call: dict[str, float] = {}
     if HAVE_NUMBA:
-        path = DOMAINS / "toolbox.rules"
-        first_call = first_call_seconds(ground(load_file(path).domain), path)
-        print(
-            f"numba kernel first call: {first_call['compile_s']:.1f} s compiling (empty cache), "
-            f"{first_call['cached_s']:.2f} s loading the cache; excluded from the rows below",
-            flush=True,
-        )
+        first_call = first_call_seconds(DOMAINS / "toolbox.rules")
+        for planner in ("mc", "thts"):
+            print(
+                f"{planner} first call: compiling (empty cache) "
+                f"{first_call[f'{planner}_compile_cpu_s']:.1f} s CPU "
+                f"({first_call[f'{planner}_compile_s']:.1f} s wall), loading the cache "
+                f"{first_call[f'{planner}_cached_cpu_s']:.2f} s CPU; excluded from the rows below",
+                flush=True,
+            )
     else:
         print("numba cannot be imported: no kernel rows (`relplan info` says why)")
     for name in ("toolbox-horizon", "toolbox"):

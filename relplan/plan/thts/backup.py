@@ -27,7 +27,7 @@ from relplan.plan.thts.select import MAXUCT, q_estimate
 from relplan.sim.jit import njit
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def chance_value(tree, j, gamma):  # pragma: no cover - compiled
     """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children."""
     s = 0.0
@@ -40,7 +40,7 @@ def chance_value(tree, j, gamma):  # pragma: no cover - compiled
     return s / n if n > 0 else 0.0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def node_value(tree, node, backup, current):  # pragma: no cover - compiled
     """Max over the node's decisions that have an estimate (``current`` if none has)."""
     best = -np.inf
@@ -52,7 +52,7 @@ def node_value(tree, node, backup, current):  # pragma: no cover - compiled
     return best if best > -np.inf else current
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
     """Solved labels after a trial went node -> chance node j -> child."""
     if tree.c_det[j] == 1 and tree.solved[child] and not tree.c_solved[j]:
@@ -70,7 +70,7 @@ def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
     tree.v[node] = best
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):  # pragma: no cover
     """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps."""
     for k in range(length - 1, -1, -1):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.compiled_h import relaxed_value
-from relplan.plan.thts.step import RUNNING, STUCK, step_node
+from relplan.plan.thts.step import RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes
 from relplan.sim.jit import njit
 from relplan.sim.step import applicable_list
@@ -29,13 +29,13 @@ OK = 0
 CHAINING = 2
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def push_entry(wv, words, timers, time, steps, last, kind, ref, base, mult):  # pragma: no cover
     """Queue the state for the heuristic: value = base + mult · V̂(state)."""
     e = wv.n_e[0]
     wv.n_e[0] = e + 1
-    wv.e_words[e, :] = words
-    wv.e_timers[e, :] = timers
+    copy_into(wv.e_words[e], words)
+    copy_into(wv.e_timers[e], timers)
     wv.e_time[e] = time
     wv.e_steps[e] = steps
     wv.e_last[e] = last
@@ -45,7 +45,7 @@ def push_entry(wv, words, timers, time, steps, last, kind, ref, base, mult):  # 
     wv.e_mult[e] = mult
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def init_node(tree, st, node, wv, init_visits, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value one sampled successor per decision (all on the trial's
     stream ``key`` at the node's step counter: common random numbers across decisions):
@@ -60,8 +60,8 @@ def init_node(tree, st, node, wv, init_visits, key, sc, rx):  # pragma: no cover
     add_chance_nodes(tree, node, wv.idx, c)
     rw, rt = wv.row_w[1], wv.row_t[1]
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
-        rw[:] = tree.words[node]
-        rt[:] = tree.timers[node]
+        copy_into(rw, tree.words[node])
+        copy_into(rt, tree.timers[node])
         a = tree.c_action[j]
         r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)
         if flag < 0:

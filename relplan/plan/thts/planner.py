@@ -48,11 +48,12 @@ class THTSPlanner:
         self.task = task
         self.options = opts = options or THTSOptions()
         if task.random_durations:
-            # its compiled step (relplan/sim/kernel_pcg.py) sets every timer to the fixed
-            # length it was built with, which for a random duration is only its mean
+            # the compiled step draws them, but the tree keys a chance node's children on
+            # the exact resulting state: every sampled length would be a child of its own
+            # (uct keys them on a timer grid)
             raise ValueError(
-                "thts does not draw random durations yet: its compiled search would run "
-                f"every activity of `{task.name}` at its mean length; plan with "
+                "thts does not draw random durations yet: its tree would keep every sampled "
+                f"activity length of `{task.name}` as an outcome of its own; plan with "
                 "--planner uct or --planner mc, which draw them"
             )
         if engine not in ("auto", "numba"):

@@ -31,7 +31,7 @@ from relplan.plan.thts.backup import backup_trial
 from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
-from relplan.plan.thts.step import RUNNING, STUCK, rollout, step_node
+from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
 from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, state_hash
 from relplan.sim.jit import njit
 from relplan.sim.step import applicable_list, stream_key
@@ -69,6 +69,7 @@ class Wave(NamedTuple):
     f_timers: np.ndarray  # (F,)
     idx: np.ndarray  # (D,) int64 applicable decisions
     trial: np.ndarray  # (1,) int64 trials started in this search (the next stream key)
+    no_values: np.ndarray  # (1,) float64 finish_wave's values when nothing was queued
 
 
 def make_wave(st, width: int, entries: int) -> Wave:
@@ -101,10 +102,11 @@ def make_wave(st, width: int, entries: int) -> Wave:
         f_timers=np.zeros(max(f, 1)),
         idx=np.zeros(max(st.n_decisions, 1), dtype=np.int64),
         trial=np.zeros(1, dtype=np.int64),
+        no_values=np.zeros(1),
     )
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
     """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued), on
     stream key ``wv.trial`` of the family ``base``."""
@@ -143,8 +145,8 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
         j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, key, t)
         tree.c_virtual[j] += 1
         a = tree.c_action[j]
-        rw[:] = tree.words[node]
-        rt[:] = tree.timers[node]
+        copy_into(rw, tree.words[node])
+        copy_into(rt, tree.timers[node])
         r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)
         if flag < 0:
             return CHAINING
@@ -212,7 +214,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
     return OK
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
     wv.n_e[0] = 0
@@ -226,7 +228,7 @@ def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     return w, OK
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
     """Fill in the heuristic's ``values`` for the queued entries, then back up ``k`` trials."""
     gamma = st.gamma
@@ -260,11 +262,17 @@ def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
         )
 
 
-@njit(cache=True, nogil=True)
+# Compile structure (measured, docs/planners.md "Compile time"): a compiled function's
+# cost to compile grows with its arguments (the tree, the task, the wave and the relaxation
+# are ~180 arrays), so the search is one entry point for the default path: run_trials with
+# descend_wave, descend and finish_wave inlined (each is compiled on its own only when
+# Python calls it: the waves of a Python heuristic). The step, the rollout, init_node and
+# backup_trial stay calls: they are compiled once and shared.
+@njit(cache=True, nogil=True, _nrt=False)
 def run_trials(tree, st, root, n, w, wv, par, base, sc, rx):  # pragma: no cover
     """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
     truncated rollouts). Returns (trials done, status); stops early once the root is solved."""
-    values = np.zeros(1)
+    values = wv.no_values  # nothing is queued without a heuristic
     done = 0
     while done < n and not tree.solved[root]:
         m = min(w, n - done)

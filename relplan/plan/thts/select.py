@@ -29,7 +29,7 @@ MAXUCT = 1
 TIE = 1e-9  # relative tolerance of a tie (protocol.TIE_TOLERANCE)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def q_estimate(tree, j, backup, prior):  # pragma: no cover - compiled
     """Chance node ``j``'s value estimate (``prior`` when it has none yet)."""
     if tree.c_solved[j]:
@@ -47,7 +47,7 @@ def q_estimate(tree, j, backup, prior):  # pragma: no cover - compiled
     return prior
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def ucb1(tree, node, exploration, backup, skip_solved, key, t):  # pragma: no cover
     """The chance node a trial takes from decision node ``node``; a random pick (untried
     decision, tie) draws the choice slot of stream ``key`` at step counter ``t``."""

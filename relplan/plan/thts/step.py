@@ -70,8 +70,9 @@ def rollout(st, words, timers, steps, depth, key, sc, idx):  # pragma: no cover 
     Returns (return, disc, flag, taken, elapsed, last): the discounted return, the discount
     reached (for a tail value), the end flag (RUNNING when stopped by ``depth``, STUCK,
     CHAINING), the decisions taken, the time they took and the last of them (-1: none)."""
+    # np.int64(-1), not the literal: a literal argument types a second version of play
     g, disc, code, taken, elapsed, last, _ = play(
-        st, words, timers, key, steps, 0.0, -1, depth, sc, idx
+        st, words, timers, key, steps, 0.0, np.int64(-1), depth, sc, idx
     )
     if code == S.CHAINING:
         return g, disc, CHAINING, taken, elapsed, last
@@ -89,3 +90,10 @@ def unpack(st, words, timers, facts, ftimers):  # pragma: no cover - compiled
         ftimers[f] = 0.0
     for s in range(st.n_timers):
         ftimers[st.timer_fact[s]] = timers[s]
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def copy_into(dst, src):  # pragma: no cover - compiled
+    """``dst[:] = src`` for 1-d arrays without numba's runtime (slice assignment needs it)."""
+    for i in range(src.size):
+        dst[i] = src[i]

@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.thts.step import RUNNING
+from relplan.plan.thts.step import RUNNING, copy_into
 from relplan.sim.jit import njit
 
 
@@ -128,7 +128,7 @@ def _pow2(n: int) -> int:
 
 def compact(tree: Tree, root: int) -> tuple[Tree, int]:
     """The subtree under ``root`` moved to the front of the pools (root = node 0)."""
-    dn_order, cn_order = _subtree_order(tree, root)
+    dn_order, cn_order = _subtree_order(tree.cn0, tree.ncn, tree.c_child, tree.sibling, root)
     d, c = dn_order.size, cn_order.size
     dn_map = np.full(tree.n.size, -1, dtype=np.int64)
     dn_map[dn_order] = np.arange(d)
@@ -154,32 +154,32 @@ def compact(tree: Tree, root: int) -> tuple[Tree, int]:
 
 
 @njit(cache=True, nogil=True)
-def _subtree_order(tree, root):  # pragma: no cover - compiled
+def _subtree_order(cn0, ncn, c_child, sibling, root):  # pragma: no cover - compiled
     """Decision nodes of the subtree in breadth-first order, and their chance nodes in
-    block order (so each node's block stays contiguous)."""
-    d_cap = tree.n.size
-    dn = np.empty(d_cap, dtype=np.int64)
-    cn = np.empty(tree.c_n.size, dtype=np.int64)
+    block order (so each node's block stays contiguous). Takes the four arrays it reads,
+    not the tree: a compiled function's cost to compile grows with its arguments."""
+    dn = np.empty(cn0.size, dtype=np.int64)
+    cn = np.empty(c_child.size, dtype=np.int64)
     dn[0] = root
     nd, nc, head = 1, 0, 0
     while head < nd:
         x = dn[head]
         head += 1
-        c0 = tree.cn0[x]
+        c0 = cn0[x]
         if c0 < 0:
             continue
-        for j in range(c0, c0 + tree.ncn[x]):
+        for j in range(c0, c0 + ncn[x]):
             cn[nc] = j
             nc += 1
-            ch = tree.c_child[j]
+            ch = c_child[j]
             while ch >= 0:
                 dn[nd] = ch
                 nd += 1
-                ch = tree.sibling[ch]
+                ch = sibling[ch]
     return dn[:nd].copy(), cn[:nc].copy()
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def state_hash(words, timers):  # pragma: no cover - compiled
     """FNV-1a over the state's words and the bits of its running timers."""
     h = np.uint64(14695981039346656037)
@@ -194,7 +194,7 @@ def state_hash(words, timers):  # pragma: no cover - compiled
     return h
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def same_state(tree, node, words, timers):  # pragma: no cover - compiled
     for w in range(words.size):
         if tree.words[node, w] != words[w]:
@@ -205,7 +205,7 @@ def same_state(tree, node, words, timers):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def find_child(tree, cn, h, words, timers):  # pragma: no cover - compiled
     """The child of chance node ``cn`` holding the state ``words``/``timers``, or -1."""
     ch = tree.c_child[cn]
@@ -216,13 +216,13 @@ def find_child(tree, cn, h, words, timers):  # pragma: no cover - compiled
     return -1
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def add_node(tree, words, timers, time, steps, last, flag, h):  # pragma: no cover
     """A new decision node for the state (unexpanded, unlinked); its index."""
     i = tree.size[0]
     tree.size[0] = i + 1
-    tree.words[i, :] = words
-    tree.timers[i, :] = timers
+    copy_into(tree.words[i], words)
+    copy_into(tree.timers[i], timers)
     tree.time[i] = time
     tree.steps[i] = steps
     tree.last[i] = last
@@ -240,7 +240,7 @@ def add_node(tree, words, timers, time, steps, last, flag, h):  # pragma: no cov
     return i
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def add_chance_nodes(tree, node, idx, k):  # pragma: no cover - compiled
     """Expand ``node``: one chance node per applicable decision (``idx[:k]``)."""
     c0 = tree.size[1]
@@ -263,21 +263,44 @@ def add_chance_nodes(tree, node, idx, k):  # pragma: no cover - compiled
     return k
 
 
-@njit(cache=True, nogil=True)
-def add_root(tree, words, timers, time, steps, last):  # pragma: no cover - compiled
-    """A new root for the state ``words``/``timers`` (not done)."""
-    return add_node(tree, words, timers, time, steps, last, RUNNING, state_hash(words, timers))
+@njit(cache=True, nogil=True, _nrt=False)
+def hash_of(words, timers):  # pragma: no cover - compiled
+    """:func:`state_hash`, callable from Python on small arguments (cheap to compile)."""
+    return state_hash(words, timers)
 
 
-@njit(cache=True, nogil=True)
-def find_reached(tree, root, words, timers, steps):  # pragma: no cover - compiled
+def add_root(
+    tree: Tree, words: np.ndarray, timers: np.ndarray, time: float, steps: int, last: int
+) -> int:
+    """A new root for the state ``words``/``timers`` (not done): a node as
+    :func:`add_node` leaves it, set from Python (a compiled function taking the whole
+    tree costs seconds to compile for one call per real step)."""
+    i = int(tree.size[0])
+    tree.size[0] = i + 1
+    for name in _DN:
+        getattr(tree, name)[i] = _FILL.get(name, 0)
+    tree.words[i], tree.timers[i] = words, timers
+    tree.time[i], tree.steps[i], tree.last[i] = time, steps, last
+    tree.flag[i] = RUNNING
+    tree.hash[i] = hash_of(words, timers)
+    return i
+
+
+def find_reached(tree: Tree, root: int, words: np.ndarray, timers: np.ndarray, steps: int) -> int:
     """The root's grandchild holding the state the episode reached, or -1."""
-    h = state_hash(words, timers)
-    c0 = tree.cn0[root]
+    c0 = int(tree.cn0[root])
     if c0 < 0:
         return -1
-    for j in range(c0, c0 + tree.ncn[root]):
-        ch = find_child(tree, j, h, words, timers)
-        if ch >= 0 and tree.steps[ch] == steps:
-            return ch
+    h = hash_of(words, timers)
+    for j in range(c0, c0 + int(tree.ncn[root])):
+        ch = int(tree.c_child[j])
+        while ch >= 0:
+            if (
+                tree.hash[ch] == h
+                and tree.steps[ch] == steps
+                and np.array_equal(tree.words[ch], words)
+                and np.array_equal(tree.timers[ch], timers)
+            ):
+                return ch
+            ch = int(tree.sibling[ch])
     return -1
