@@ -18,8 +18,9 @@ machine:
 2. **The command**: ``relplan run domains/toolbox-horizon.rules --planner mc --rollouts
    N --episodes E`` through the real entry point in child processes with
    ``NUMBA_NUM_THREADS=1`` and ``=2`` (N = 10 and 100), wall and CPU (the child's
-   rusage) per decision, and the ratio 2 threads / 1 thread. The acceptance line (issue
-   13): 2 threads never slower than 1.
+   rusage) per decision with start-up, the planner's own wall time per decision (the
+   command's ``seconds_per_decision``), and the ratio 2 threads / 1 thread. The
+   acceptance line (issue 13): 2 threads never slower than 1.
 """
 
 from __future__ import annotations
@@ -128,6 +129,8 @@ def run_command(threads: int, n: int, episodes: int) -> dict[str, float]:
         "decisions": decisions,
         "wall_ms_per_decision": 1000 * wall / decisions,
         "cpu_ms_per_decision": 1000 * cpu / decisions,
+        # the planner's own wall time per decision (the command's report, warm code)
+        "planning_ms_per_decision": 1000 * summary["seconds_per_decision"],
     }
 
 
@@ -155,14 +158,21 @@ def main() -> int:
             r = run_command(threads, n, episodes)
             prev = pair.get(threads)
             if prev is not None:  # two runs each, interleaved: keep the sums
-                for k in ("decisions", "wall_ms_per_decision", "cpu_ms_per_decision"):
+                for k in (
+                    "decisions",
+                    "wall_ms_per_decision",
+                    "cpu_ms_per_decision",
+                    "planning_ms_per_decision",
+                ):
                     r[k] = (r[k] + prev[k]) / 2 if k != "decisions" else r[k] + prev[k]
             pair[threads] = r
         for t in (1, 2):
             r = pair[t]
             print(
                 f"  N={n:3d} threads={t}: {r['wall_ms_per_decision']:7.2f} ms wall, "
-                f"{r['cpu_ms_per_decision']:7.2f} ms cpu per decision ({r['decisions']} decisions)"
+                f"{r['cpu_ms_per_decision']:7.2f} ms cpu per decision, start-up included; "
+                f"planning {r['planning_ms_per_decision']:6.2f} ms wall per decision "
+                f"({r['decisions']} decisions)"
             )
         print(
             f"  N={n:3d} 2 threads / 1 thread: wall "

@@ -287,9 +287,11 @@ def test_a_reached_state_labelled_dead_still_gets_a_decision(toolbox):
 
 
 def test_a_trial_simulates_on_the_engine_s_counter_streams(tiny):
-    """Trial 0 of a search draws from stream key 0 of a family drawn from the planner's
-    generator: its first pick (all decisions untried) is slot 0 at step counter 1, its
-    transition the engine's step on that key, exactly."""
+    """Trial i of a search draws from stream key i of a family drawn from the planner's
+    generator: at the root (every decision untried at first) its pick is slot 0 at step
+    counter 1 among the untried decisions, its transition the engine's step on that key,
+    exactly. One trial per decision, so the coin's outcome is drawn too, on eight seeds (a
+    wrong step counter would give the same coins on all eight with probability 1/256)."""
     from relplan.sim.streams import (
         SLOT_POLICY,
         CounterDraws,
@@ -299,21 +301,25 @@ def test_a_trial_simulates_on_the_engine_s_counter_streams(tiny):
         uniforms,
     )
 
-    planner = THTSPlanner(tiny, THTSOptions(rollouts=1, reuse=False))
     start = _start(tiny)
-    rng = np.random.default_rng(5)
-    key = stream_keys(base_from(np.random.default_rng(5)), 1)
-    planner.plan(start, rng)
-    tree, root = planner.tree, planner.root
-    applicable = np.flatnonzero(planner.sim.applicable(start)[0])
-    u = uniforms(key, counter(1, SLOT_POLICY))[0]
-    j = int(np.flatnonzero(tree.c_n[tree.cn0[root] : tree.cn0[root] + tree.ncn[root]])[0])
-    j += int(tree.cn0[root])
-    a = int(tree.c_action[j])
-    assert a == applicable[int(u * applicable.size)]
-    expected = start.copy()
-    reward = planner.sim.step(expected, np.array([a]), CounterDraws(key, expected.steps + 1))
-    child = planner.node_state(int(tree.c_child[j]))
-    for f in ("facts", "timers", "time", "steps", "success", "dead_end"):
-        assert np.array_equal(getattr(child, f), getattr(expected, f)), f
-    assert tree.reward[tree.c_child[j]] == reward[0]
+    applicable = np.flatnonzero(make_simulator_for(tiny).applicable(start)[0])
+    n = applicable.size
+    for seed in range(8):
+        planner = THTSPlanner(tiny, THTSOptions(rollouts=n, reuse=False, solve=False))
+        keys = stream_keys(base_from(np.random.default_rng(seed)), n)
+        planner.plan(start, np.random.default_rng(seed))
+        tree, root = planner.tree, planner.root
+        block = range(int(tree.cn0[root]), int(tree.cn0[root] + tree.ncn[root]))
+        chance = {int(tree.c_action[j]): j for j in block}
+        untried = list(applicable)
+        for i in range(n):
+            u = uniforms(keys[i : i + 1], counter(1, SLOT_POLICY))[0]
+            a = int(untried.pop(int(u * len(untried))))
+            expected = start.copy()
+            reward = planner.sim.step(expected, np.array([a]), CounterDraws(keys[i : i + 1], 1))
+            child = int(tree.c_child[chance[a]])
+            assert child >= 0 and tree.sibling[child] < 0, a  # trial i took decision a, once
+            got = planner.node_state(child)
+            for f in ("facts", "timers", "time", "steps", "last", "success", "dead_end"):
+                assert np.array_equal(getattr(got, f), getattr(expected, f)), (seed, a, f)
+            assert tree.reward[child] == reward[0]

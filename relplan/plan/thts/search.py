@@ -214,7 +214,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
     return OK
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
+@njit(cache=True, nogil=True, _nrt=False)
 def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
     wv.n_e[0] = 0
@@ -228,7 +228,7 @@ def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     return w, OK
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
+@njit(cache=True, nogil=True, _nrt=False)
 def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
     """Fill in the heuristic's ``values`` for the queued entries, then back up ``k`` trials."""
     gamma = st.gamma
@@ -264,10 +264,11 @@ def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
 
 # Compile structure (measured, docs/planners.md "Compile time"): a compiled function's
 # cost to compile grows with its arguments (the tree, the task, the wave and the relaxation
-# are ~180 arrays), so the search is one entry point for the default path: run_trials with
-# descend_wave, descend and finish_wave inlined (each is compiled on its own only when
-# Python calls it: the waves of a Python heuristic). The step, the rollout, init_node and
-# backup_trial stay calls: they are compiled once and shared.
+# are ~180 arrays), so there are few of them: descend is inlined into descend_wave, which
+# run_trials and the waves of a Python heuristic share with finish_wave (inlining those two
+# into run_trials as well compiled descend twice: relplan.plan.thts.warmup() took 90.9 s
+# of CPU against 44.3 s). The step, the rollout, init_node and backup_trial are calls:
+# compiled once and shared.
 @njit(cache=True, nogil=True, _nrt=False)
 def run_trials(tree, st, root, n, w, wv, par, base, sc, rx):  # pragma: no cover
     """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
