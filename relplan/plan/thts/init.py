@@ -73,7 +73,7 @@ def any_running(timers):  # pragma: no cover - compiled
     return False
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
     random one; with ``ends`` each runs on until no activity runs): with the compiled
@@ -90,15 +90,14 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
     rw, rt = wv.row_w[1], wv.row_t[1]
     gamma = st.gamma
     cap = st.n_timers + 1  # WAITs of one sample: every activity slot can end once
-    seen_h = np.zeros(samples, dtype=np.uint64)
-    seen_v = np.zeros(samples)
-    seen_steps = np.full(samples, -1, dtype=np.int64)
+    seen_h, seen_v, seen_steps = wv.seen_h, wv.seen_v, wv.seen_steps  # (samples,) each
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
         a = tree.c_action[j]
         e0 = wv.n_e[0]
         total = 0.0
         k = 0
-        seen_steps[:] = -1
+        for m in range(samples):
+            seen_steps[m] = -1
         while k < samples:
             copy_into(rw, tree.words[node])
             copy_into(rt, tree.timers[node])

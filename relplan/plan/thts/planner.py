@@ -97,7 +97,7 @@ class THTSPlanner:
             self.wave = 1
         d = st.n_decisions
         entries = self.wave * (d * opts.init_samples if opts.init == "heuristic" else 1)
-        self.wv = S.make_wave(st, self.wave, max(entries, d * opts.init_samples))
+        self.wv = S.make_wave(st, self.wave, max(entries, d * opts.init_samples), opts.init_samples)
         self.scratch = ST.scratch_for(st)
         self.tree: Tree = self._empty_tree()
         self.root = -1

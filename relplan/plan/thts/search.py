@@ -82,11 +82,15 @@ class Wave(NamedTuple):
     idx: np.ndarray  # (D,) int64 applicable decisions
     trial: np.ndarray  # (1,) int64 trials started in this search (the next stream key)
     no_values: np.ndarray  # (1,) float64 finish_wave's values when nothing was queued
+    seen_h: np.ndarray  # (K,) uint64 init_node: the states its samples ended in
+    seen_v: np.ndarray  # (K,) float64 and their values
+    seen_steps: np.ndarray  # (K,) int64
 
 
-def make_wave(st, width: int, entries: int) -> Wave:
-    """The work arrays for waves of ``width`` trials and ``entries`` heuristic queries on
-    the :class:`~relplan.sim.step.StepTask` ``st``."""
+def make_wave(st, width: int, entries: int, samples: int = 1) -> Wave:
+    """The work arrays for waves of ``width`` trials, ``entries`` heuristic queries and
+    ``samples`` initialisation samples per decision on the
+    :class:`~relplan.sim.step.StepTask` ``st``."""
     w, e = width, max(entries, 1)
     nw, nt, f, h = st.n_words, st.n_timers, st.n_facts, st.horizon
     return Wave(
@@ -115,6 +119,9 @@ def make_wave(st, width: int, entries: int) -> Wave:
         idx=np.zeros(max(st.n_decisions, 1), dtype=np.int64),
         trial=np.zeros(1, dtype=np.int64),
         no_values=np.zeros(1),
+        seen_h=np.zeros(max(samples, 1), dtype=np.uint64),
+        seen_v=np.zeros(max(samples, 1)),
+        seen_steps=np.full(max(samples, 1), -1, dtype=np.int64),
     )
 
 
