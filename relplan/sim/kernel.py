@@ -70,7 +70,9 @@ PARALLEL_MIN_WORK = 2000
 # API), and the first planning run of the default planner (the tree search with the step,
 # the rollout and the relaxation heuristics it calls), measured with a fresh
 # NUMBA_CACHE_DIR on the 2-core machine of docs/planners.md.
-COMPILE_SECONDS = {"rollout kernel": 40, "tree search": 40}
+# 2026-12-21, AMD EPYC, 2 cores: kernel 52.9 s; a first `relplan run` of the default
+# planner (thts + h_add: step, rollout, relaxation, search) 105.9 s in all.
+COMPILE_SECONDS = {"rollout kernel": 55, "tree search": 105}
 
 
 @njit(cache=True, nogil=True, _nrt=False)
