@@ -135,6 +135,30 @@ BUGS = {
             "        if False:\n",
             ("tests/lang/test_durations.py",),
         ),
+        Bug(
+            "parallel-rule",
+            "every batch of two rows per thread goes to the parallel region, whatever its work",
+            "relplan/sim/kernel.py",
+            "and rows * per_row >= PARALLEL_MIN_WORK",
+            "and rows * per_row >= 0",
+            ("tests/sim/test_kernel.py",),
+        ),
+        Bug(
+            "stale-cache",
+            "relplan.sim.jit no longer checks numba's cache against the sources",
+            "relplan/sim/jit.py",
+            "            refresh_cache(cache_dir, source.co_filename)",
+            "            pass",
+            ("tests/sim/test_jit.py",),
+        ),
+        Bug(
+            "thts-step-counter",
+            "the tree search steps a node at counter steps instead of steps + 1",
+            "relplan/plan/thts/step.py",
+            "S.step(st, words, timers, d, key, steps + 1, sc)",
+            "S.step(st, words, timers, d, key, steps, sc)",
+            ("tests/plan/test_thts.py",),
+        ),
     )
 }
 
