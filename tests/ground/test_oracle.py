@@ -15,9 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ground.naive import Named, by_name, naive_ground
-from testsupport import valid, whole_tasks
+from testsupport import load_task, valid, whole_tasks
 
 from relplan.ground import GroundingError, ground
+from relplan.ground.grounder import domain_hash
+from relplan.ground.signature import domain_signature
 from relplan.lang import ast as A
 from relplan.lang.load import load_file, load_text
 
@@ -174,6 +176,27 @@ def test_includes_and_problem_files(tmp_path: Path) -> None:
     assert named.init_timers == {("(moving R2 Lab)", 1.0)}
     assert ("(moving R2 Lab)", "(Terminate moving R2 Lab)") in named.terminates
     assert "(at R2 Hall)" in named.goal.neg and named.goal_reachable
+    # what the task says of itself besides its rules
+    task = ground(result.domain)
+    assert (task.name, task.problem) == ("shuttle", "two_rooms")
+    assert task.objects == ("R1", "R2", "Hall", "Lab", "Shed")
+    assert task.fact_index == {f: i for i, f in enumerate(task.facts)} and task.facts
+    assert task.domain_hash == domain_hash(result.domain) and len(task.domain_hash) == 16
+    assert task.signature == domain_signature(result.domain)
+
+
+def test_static_facts_are_listed_in_the_facts_order() -> None:
+    """Declaration order of the predicates, then of the objects (not alphabetical)."""
+    task = ground(
+        checked(
+            "domain roads\ntypes { loc }\nobjects { B, A : loc }\n"
+            "predicates { (road loc loc) (near loc loc) (at loc) }\n"
+            "DecisionRule go { X: loc, Y: loc\n"
+            "  { (at X) (road X Y) (near X Y)! } { (at X)! (at Y) } }\n"
+            "start { (at B) (near A B) (road A B) (road B A) }\ngoal { (at A) }\n"
+        )
+    )
+    assert task.static_facts == ("(road B A)", "(road A B)", "(near A B)")
 
 
 # --- random domains --------------------------------------------------------------------
@@ -347,6 +370,8 @@ def test_empty_types_and_terminate_preconditions() -> None:
 
 
 def test_rp301_names_a_dead_end() -> None:
+    """A named dead end by its name, an unnamed one as `deadend`, a reward term as
+    `reward`."""
     objects = ", ".join(f"O{i}" for i in range(1, 31))
     text = (
         f"domain big\ntypes {{ obj }}\nobjects {{ {objects} : obj }}\n"
@@ -354,6 +379,63 @@ def test_rp301_names_a_dead_end() -> None:
         "deadend crowd { A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }\n"
         "start { }\ngoal { (p O1) }\n"
     )
-    with pytest.raises(GroundingError) as info:
-        ground(checked(text))
-    assert info.value.diagnostic.message.startswith("rule `crowd` could have up to 729,000,000")
+    crowd = "{ A, B, C, D, E, F { (p A) (p B) (p C) (p D) (p E) (p F) } }"
+    paid = text.replace(f"deadend crowd {crowd}", f"rewards {{ reward 1 {crowd} }}")
+    cases = (
+        ("crowd", text),
+        ("deadend", text.replace("deadend crowd", "deadend")),
+        ("reward", paid),
+    )
+    for name, case in cases:
+        with pytest.raises(GroundingError) as info:
+            ground(checked(case))
+        assert info.value.diagnostic.message.startswith(
+            f"rule `{name}` could have up to 729,000,000"
+        )
+
+
+@pytest.mark.parametrize("path", whole_tasks(), ids=lambda p: p.name)
+def test_every_rule_instance_knows_its_index(path: Path) -> None:
+    """A ground rule's ``index`` is its place in its list, WAIT's is 0, and
+    ``decision_index`` (which reads it) finds every decision by name."""
+    task = load_task(path)
+    for rules in (task.decisions, task.world_rules):
+        assert [r.index for r in rules] == list(range(len(rules)))
+    assert [task.decision_index(d.name) for d in task.decisions] == list(range(task.n_decisions))
+
+
+def test_every_row_of_a_join_is_read_whatever_the_set_order() -> None:
+    """A literal repeating a variable, `(r X X)` with X an agent, over many `r` rows: the
+    rows that repeat no object and the item rows (outside X's type) must each be skipped,
+    never end the scan. Rows are sets (their order follows string hashing, new in every
+    process), so a scan that stopped at the first such row would keep all five
+    `mirror` instances only if they all came first: probability 1 / C(25, 5) < 2e-5 for
+    the repeat check, 1 / C(15, 5) < 4e-4 for the type check."""
+    agents = [f"A{i}" for i in range(1, 6)]
+    items = [f"I{i}" for i in range(1, 11)]
+    rows = [f"(r {a} {b})" for a in agents for b in agents] + [f"(r {i} {i})" for i in items]
+    text = (
+        "domain repeats\ntypes { agent, item }\n"
+        f"objects {{ {', '.join(agents)} : agent  {', '.join(items)} : item }}\n"
+        "predicates { (r thing thing) (twin agent) }\n"
+        "DecisionRule mirror { X: agent { (r X X) (twin X)! } { (twin X) } }\n"
+        f"start {{ {' '.join(rows)} }}\ngoal {{ (twin A1) }}\n"
+    )
+    named = assert_agrees(checked(text))
+    assert [r.name for r in named.decisions] == ["WAIT"] + [f"mirror {a}" for a in agents]
+
+
+def test_a_random_start_length_is_kept_beside_its_mean_timer() -> None:
+    """A start-state activity of random length: its timer starts at the mean, and the
+    distribution goes with the task (`init_random`) for the reset to draw from."""
+    task = ground(
+        checked(
+            "domain r\npredicates { (done) }\nactivities { (act) }\n"
+            "Rule { { (Terminate act) } { (Terminate act)! (act)! (done) } }\n"
+            "start { (act)=uniform(1.0 2.0) }\ngoal { (done) }\n"
+        )
+    )
+    f = task.fact_index["(act)"]
+    assert task.init_timers == ((f, 1.5),)
+    ((g, dist),) = task.init_random
+    assert g == f and dist.mean == 1.5 and str(dist) == "uniform(1.0 2.0)"
