@@ -37,17 +37,17 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.select import MAXUCT, q_estimate
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def is_noop(tree, j):  # pragma: no cover - compiled
     """Chance node ``j`` is a deterministic decision whose one outcome is a self-loop."""
     ch = tree.c_child[j]
     return tree.c_det[j] == 1 and ch >= 0 and tree.loop[ch]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def loop_value(tree, node, backup):  # pragma: no cover - compiled
     """The value a self-loop child of ``node`` takes: ``node``'s best decision with an
     estimate, no-op decisions left out (``v[node]`` if no other decision has one)."""
@@ -62,7 +62,7 @@ def loop_value(tree, node, backup):  # pragma: no cover - compiled
     return best if best > -np.inf else tree.v[node]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
     """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children
     (``node``'s decision; a self-loop child is worth :func:`loop_value`)."""
@@ -77,7 +77,7 @@ def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
     return s / n if n > 0 else 0.0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def node_value(tree, node, backup, current):  # pragma: no cover - compiled
     """Max over the node's decisions that have an estimate (``current`` if none has)."""
     best = -np.inf
@@ -89,7 +89,7 @@ def node_value(tree, node, backup, current):  # pragma: no cover - compiled
     return best if best > -np.inf else current
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
     """Solved labels after a trial went node -> chance node j -> child."""
     if tree.c_det[j] == 1 and tree.solved[child] and not tree.c_solved[j]:
@@ -107,7 +107,7 @@ def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
     tree.v[node] = best
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):  # pragma: no cover
     """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps."""
     for k in range(length - 1, -1, -1):
