@@ -103,7 +103,8 @@ def test_chance_node_has_one_child_per_outcome(tiny):
         ch = tree.sibling[ch]
     assert len(children) == 2  # heads and tails, keyed by the resulting state
     heads, tails = tiny.fact_index["(heads A)"], tiny.fact_index["(tails A)"]
-    assert sorted((bool(tree.facts[c, heads]), bool(tree.facts[c, tails])) for c in children) == [
+    states = [planner.node_state(c).facts[0] for c in children]
+    assert sorted((bool(f[heads]), bool(f[tails])) for f in states) == [
         (False, True),
         (True, False),
     ]
@@ -120,6 +121,9 @@ def test_tree_is_reused_for_the_actual_outcome(toolbox):
     sim.step(bs, np.array([d.action]), rng)
     d2 = planner.plan(bs, rng)
     assert d2.info["reused_simulations"] > 0
+    kept = planner.node_state(planner.root)  # the engine's state, through the tree's words
+    for f in ("facts", "timers", "time", "steps", "last"):
+        assert np.array_equal(getattr(kept, f), getattr(bs, f)), f
     assert planner.tree.n[planner.root] >= 60 + d2.info["reused_simulations"]
     fresh = THTSPlanner(toolbox, THTSOptions(rollouts=60, reuse=False))
     fresh.plan(bs, rng)
@@ -205,8 +209,11 @@ def test_chaining_loop_is_a_chaining_error():
 
 
 def test_beats_random_on_toolbox(toolbox):
-    thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 10, seed=2)
-    rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=10, seed=2)
+    # thts at N = 100 succeeds in about half the episodes (0.50 and 0.57 over 30 episodes of
+    # seeds 2 and 3), random play in 7-10 %: over 30 episodes the difference's standard
+    # error is about 0.10, so a margin of 0.2 leaves two of them (10 episodes left one)
+    thts = run_episodes(toolbox, THTSPlanner(toolbox, THTSOptions(rollouts=100)), 30, seed=2)
+    rnd = run_episodes(toolbox, RandomPlanner(toolbox), episodes=30, seed=2)
     assert thts.success_rate >= rnd.success_rate + 0.2
 
 
@@ -258,9 +265,8 @@ def test_relaxation_dead_ends_are_labelled_solved():
     tree, size = planner.tree, int(planner.tree.size[0])
     labelled = tree.solved[:size] & (tree.flag[:size] == RUNNING) & (tree.cn0[:size] < 0)
     assert labelled.any()  # live states proven dead by h_max = inf, never expanded
-    bs = planner.sim.reset(1, np.random.default_rng(0))
     i = int(np.flatnonzero(labelled)[0])
-    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
+    bs = planner.node_state(i)
     assert h.dead_ends(bs)[0] and tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]
 
 
@@ -277,11 +283,48 @@ def test_a_reached_state_labelled_dead_still_gets_a_decision(toolbox):
     ]
     i = leaves[0]
     tree.solved[i] = True  # as a dead-end label leaves it: solved, never expanded
-    bs = start.copy()
-    bs.facts[0], bs.timers[0], bs.steps[0] = tree.facts[i], tree.timers[i], tree.steps[i]
-    bs.last[0], bs.time[0] = tree.last[i], tree.time[i]
+    bs = planner.node_state(i)
     d = planner.plan(bs, np.random.default_rng(1))  # was: "no applicable decision"
     assert d.applicable.any() and d.rollouts == 5
+
+
+def test_a_trial_simulates_on_the_engine_s_counter_streams(tiny):
+    """Trial i of a search draws from stream key i of a family drawn from the planner's
+    generator: at the root (every decision untried at first) its pick is slot 0 at step
+    counter 1 among the untried decisions, its transition the engine's step on that key,
+    exactly. One trial per decision, so the coin's outcome is drawn too, on eight seeds (a
+    wrong step counter would give the same coins on all eight with probability 1/256)."""
+    from relplan.sim.streams import (
+        SLOT_POLICY,
+        CounterDraws,
+        base_from,
+        counter,
+        stream_keys,
+        uniforms,
+    )
+
+    start = _start(tiny)
+    applicable = np.flatnonzero(make_simulator_for(tiny).applicable(start)[0])
+    n = applicable.size
+    for seed in range(8):
+        planner = THTSPlanner(tiny, THTSOptions(rollouts=n, reuse=False, solve=False))
+        keys = stream_keys(base_from(np.random.default_rng(seed)), n)
+        planner.plan(start, np.random.default_rng(seed))
+        tree, root = planner.tree, planner.root
+        block = range(int(tree.cn0[root]), int(tree.cn0[root] + tree.ncn[root]))
+        chance = {int(tree.c_action[j]): j for j in block}
+        untried = list(applicable)
+        for i in range(n):
+            u = uniforms(keys[i : i + 1], counter(1, SLOT_POLICY))[0]
+            a = int(untried.pop(int(u * len(untried))))
+            expected = start.copy()
+            reward = planner.sim.step(expected, np.array([a]), CounterDraws(keys[i : i + 1], 1))
+            child = int(tree.c_child[chance[a]])
+            assert child >= 0 and tree.sibling[child] < 0, a  # trial i took decision a, once
+            got = planner.node_state(child)
+            for f in ("facts", "timers", "time", "steps", "last", "success", "dead_end"):
+                assert np.array_equal(getattr(got, f), getattr(expected, f)), (seed, a, f)
+            assert tree.reward[child] == reward[0]
 
 
 # one item, one try that succeeds, changes nothing or breaks it; WAIT changes nothing
@@ -315,8 +358,10 @@ def test_self_loops_are_valued_by_their_parent():
     loops = [int(c) for c in _children(tree, cn[try_]) if tree.loop[c]]
     assert len(loops) == 1  # try's "nothing happened" outcome is one too
     assert d.action == try_ and d.q[0] < d.q[try_]
-    # ~ 0.5 * 99 + 0.3 * (Q - 1) + 0.2 * (-51): Q(try) = 55.3, far below the optimist's 99
-    assert 40.0 < d.q[try_] < 70.0
+    # ~ 0.5 * 99 + 0.3 * (Q - 1) + 0.2 * (-51): Q(try) = 55.3, far below the optimist's 99.
+    # Sampled over 60 trials on the counter streams, seeds 0-11 give 40.1-78.3 (mean 62.9,
+    # sd 11.5; this seed 78.3), so the bounds are the fixed point's side of 99 with ~2.5 sd
+    assert 30.0 < d.q[try_] < 90.0
     # and over whole episodes: trying at once is optimal
     summary = run_episodes(task, planner, 20, seed=0)
     assert summary.mean_steps is not None and summary.mean_steps < 2.5
@@ -404,11 +449,10 @@ def test_compiled_hadd_labels_dead_ends_of_negative_preconditions():
     cn = {int(tree.c_action[j]): j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])}
     quick = cn[task.decision_index("quick A")]
     dirty = task.fact_index["(dirty A)"]
-    spoiled = [int(c) for c in _children(tree, quick) if tree.facts[c, dirty]]
+    spoiled = [int(c) for c in _children(tree, quick) if planner.node_state(c).facts[0, dirty]]
     assert len(spoiled) == 1
     i = spoiled[0]
     assert tree.solved[i] and tree.cn0[i] < 0  # labelled dead, never searched
-    bs = _start(task)
-    bs.facts[0], bs.steps[0] = tree.facts[i], tree.steps[i]
+    bs = planner.node_state(i)
     assert h.dead_ends(bs)[0]
     assert tree.v[i] == h.state_values(bs, planner.sim.applicable(bs))[0]  # -19: the horizon

@@ -25,7 +25,8 @@ import numpy as np
 from relplan.ground.task import GroundTask
 from relplan.plan.relaxation import H_MAX, RelaxedTables, Scratch, evaluate_in, new_scratch
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
-from relplan.sim.kernel import njit
+from relplan.plan.thts.step import unpack
+from relplan.sim.jit import njit
 
 
 class Relaxed(NamedTuple):
@@ -81,15 +82,18 @@ def no_relaxed() -> Relaxed:
 
 
 @njit(cache=True, nogil=True)
-def relaxed_value(rx, facts, timers, b, steps):  # pragma: no cover - compiled
-    """(value, dead): the heuristic's value of row ``b`` and whether h = inf there."""
-    h = evaluate_in(rx.tables, rx.scratch, facts[b], timers[b], rx.code[0])
+def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
+    into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
+    h = inf there."""
+    unpack(st, words, timers, facts, ftimers)
+    h = evaluate_in(rx.tables, rx.scratch, facts, ftimers, rx.code[0])
     if np.isfinite(h) and rx.separate_dead[0]:
         # as RelaxedHeuristic._costs: the dead ends come from h_max with not-facts, which
         # sees the dead ends only a negative precondition makes (the estimate may ignore them)
-        if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts[b], timers[b], H_MAX)):
+        if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, H_MAX)):
             h = np.inf
     h_time = 0.0
     if rx.timed[0] and np.isfinite(h):
-        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts[b], timers[b], rx.code[0])
+        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
     return value_of(rx.params, h, h_time, steps), np.isinf(h)

@@ -35,9 +35,10 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.compiled_h import relaxed_value
-from relplan.plan.thts.step import RUNNING, STUCK, applicable_row, step_row
+from relplan.plan.thts.step import RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
-from relplan.sim.kernel_pcg import njit
+from relplan.sim.jit import njit
+from relplan.sim.step import applicable_list, stream_key
 
 INIT_NONE = 0
 INIT_HEURISTIC = 1
@@ -47,13 +48,13 @@ OK = 0
 CHAINING = 2
 
 
-@njit(cache=True, nogil=True, inline="always")
-def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult):  # pragma: no cover
-    """Queue row ``b``'s state for the heuristic: value = base + mult · V̂(state)."""
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def push_entry(wv, words, timers, time, steps, last, kind, ref, base, mult):  # pragma: no cover
+    """Queue the state for the heuristic: value = base + mult · V̂(state)."""
     e = wv.n_e[0]
     wv.n_e[0] = e + 1
-    wv.e_facts[e, :] = facts[b, :]
-    wv.e_timers[e, :] = timers[b, :]
+    copy_into(wv.e_words[e], words)
+    copy_into(wv.e_timers[e], timers)
     wv.e_time[e] = time
     wv.e_steps[e] = steps
     wv.e_last[e] = last
@@ -63,57 +64,57 @@ def push_entry(wv, facts, timers, b, time, steps, last, kind, ref, base, mult): 
     wv.e_mult[e] = mult
 
 
-@njit(cache=True, nogil=True, inline="always")
-def any_running(timers, b):  # pragma: no cover - compiled
-    """An activity runs in row ``b``."""
-    for f in range(timers.shape[1]):
-        if timers[b, f] > 0.0:
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def any_running(timers):  # pragma: no cover - compiled
+    """An activity runs in the state (a timer slot is set)."""
+    for s in range(timers.size):
+        if timers[s] > 0.0:
             return True
     return False
 
 
-@njit(cache=True, nogil=True)
-def init_node(
-    tree, kt, node, wv, init_visits, samples, ends, rng, pcg, jumps, scratch, rx
-):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True, _nrt=False)
+def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
     random one; with ``ends`` each runs on until no activity runs): with the compiled
-    relaxation heuristic ``rx`` at once, else queued for the Python heuristic."""
-    c = applicable_row(kt, tree.facts, node, wv.app)
+    relaxation heuristic ``rx`` at once, else queued for the Python heuristic. Sample
+    ``k`` draws from key ``k`` of the family ``key`` (the trial's key), from the node's step
+    counter on: the samples differ, the decisions share them (common random numbers)."""
+    c = applicable_list(st, tree.words[node], wv.idx)
     if c == 0:
         tree.flag[node] = STUCK
         tree.solved[node] = True
         tree.v[node] = 0.0
         return OK
-    add_chance_nodes(tree, node, wv.app)
-    rf, rt = wv.row_f, wv.row_t
-    gamma = kt.gamma
-    cap = kt.timer_cols.size + 1  # WAITs of one sample: every activity slot can end once
-    seen_h = np.zeros(samples, dtype=np.uint64)
-    seen_v = np.zeros(samples)
-    seen_steps = np.full(samples, -1, dtype=np.int64)
+    add_chance_nodes(tree, node, wv.idx, c)
+    rw, rt = wv.row_w[1], wv.row_t[1]
+    gamma = st.gamma
+    cap = st.n_timers + 1  # WAITs of one sample: every activity slot can end once
+    seen_h, seen_v, seen_steps = wv.seen_h, wv.seen_v, wv.seen_steps  # (samples,) each
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
         a = tree.c_action[j]
         e0 = wv.n_e[0]
         total = 0.0
         k = 0
-        seen_steps[:] = -1
+        for m in range(samples):
+            seen_steps[m] = -1
         while k < samples:
-            rf[1, :] = tree.facts[node, :]
-            rt[1, :] = tree.timers[node, :]
+            copy_into(rw, tree.words[node])
+            copy_into(rt, tree.timers[node])
             steps = tree.steps[node]
-            r, flag, dur, rnd = step_row(kt, rf, rt, 1, steps, a, rng, pcg, jumps, scratch)
+            sk = stream_key(key, k)
+            r, flag, dur, rnd = step_node(st, rw, rt, steps, a, sk, sc)
             if flag < 0:
                 return CHAINING
             if k == 0:
                 tree.c_det[j] = 0 if rnd else 1
             g, disc, elapsed, last, drawn = r, gamma, dur, a, rnd
             steps += 1
-            if ends and kt.has_wait:
+            if ends and st.has_wait:
                 waits = 0
-                while flag == RUNNING and waits < cap and any_running(rt, 1):
+                while flag == RUNNING and waits < cap and any_running(rt):
                     waits += 1
-                    r, flag, dur, rnd = step_row(kt, rf, rt, 1, steps, 0, rng, pcg, jumps, scratch)
+                    r, flag, dur, rnd = step_node(st, rw, rt, steps, 0, sk, sc)
                     if flag < 0:
                         return CHAINING
                     g += disc * r
@@ -123,19 +124,19 @@ def init_node(
                     drawn = drawn or rnd
                     steps += 1
             if flag == RUNNING and rx.code[0] >= 0:
-                h = state_hash(rf, rt, 1)
+                h = state_hash(rw, rt)
                 hv = np.nan
                 for m in range(k):  # samples that ended in the same state share V̂
                     if seen_h[m] == h and seen_steps[m] == steps:
                         hv = seen_v[m]
                         break
                 if np.isnan(hv):
-                    hv, _ = relaxed_value(rx, rf, rt, 1, steps)
+                    hv, _ = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
                 seen_h[k], seen_v[k], seen_steps[k] = h, hv, steps
                 total += g + disc * hv
             elif flag == RUNNING:
                 t = tree.time[node] + elapsed
-                push_entry(wv, rf, rt, 1, t, steps, last, KIND_INIT, j, g, disc)
+                push_entry(wv, rw, rt, t, steps, last, KIND_INIT, j, g, disc)
             else:
                 total += g
             k += 1
