@@ -53,6 +53,7 @@ _FROM = re.compile(rb"^from[ \t]+relplan\.([\w.]+)[ \t]+import[ \t]+(\([^)]*\)|[
 _IMPORT = re.compile(rb"^import[ \t]+relplan\.([\w.]+)", re.M)
 _checked: set[tuple[str, str]] = set()
 _closures: dict[Path, frozenset[Path]] = {}
+_told_stale = False  # the stale-cache notice was given in this process
 
 
 def _module_file(dotted: str, package: Path) -> Path | None:
@@ -144,11 +145,14 @@ def refresh_cache(cache_dir: str, source: str) -> bool:
     except OSError:  # a read-only cache: numba will not write there either
         pass
     if stale:
-        log.warning(
+        global _told_stale
+        # after an upgrade every compiled module's cache is stale: say so once, not per module
+        (log.debug if _told_stale else log.warning)(
             "numba's cache of %s was written by other relplan sources: cleared, "
-            "recompiling (run `relplan warmup` to do it ahead)",
+            "recompiling it and any other stale cache (run `relplan warmup` to do it ahead)",
             Path(source).name,
         )
+        _told_stale = True
     return bool(stale)
 
 

@@ -64,6 +64,35 @@ def test_a_cache_naming_a_class_that_is_gone_is_recompiled(tmp_path: Path) -> No
     assert third.returncode == 0 and "numba's cache" not in third.stderr
 
 
+def test_the_stale_cache_notice_is_given_once_per_process(tmp_path: Path) -> None:
+    # after an upgrade every compiled module is stale: one line, not one per module
+    for name in ("mod", "mod2"):
+        (tmp_path / f"{name}.py").write_text(MODULE)
+    both = (
+        "import numpy as np, mod, mod2; "
+        "print(mod.total(mod.{cls}(np.ones(3))) + mod2.total(mod2.{cls}(np.ones(3))))"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
+    env.pop("NUMBA_CACHE_DIR", None)
+
+    def run(cls: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-c", both.format(cls=cls)],
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    assert run("KernelTask").returncode == 0
+    for name in ("mod", "mod2"):
+        (tmp_path / f"{name}.py").write_text(MODULE.replace("KernelTask", "StepTask"))
+    second = run("StepTask")
+    assert second.returncode == 0 and second.stdout.strip() == "6.0", second.stderr
+    assert second.stderr.count("numba's cache of") == 1, second.stderr
+
+
 def test_a_change_in_an_imported_module_clears_the_cache(tmp_path, monkeypatch) -> None:
     # numba itself only looks at the function's own file: a caller that inlined step.py
     # would keep running the old step
