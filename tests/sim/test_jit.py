@@ -36,11 +36,12 @@ def total(t):
 RUN = "import numpy as np, mod; print(mod.total(mod.{cls}(np.ones(3))))"
 
 
-def _run(where: Path, cls: str) -> subprocess.CompletedProcess[str]:
+def _run(where: Path, cls: str, code: str = RUN) -> subprocess.CompletedProcess[str]:
+    """``code`` (a template of ``cls``) in a fresh Python with ``where`` on its path."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(where), str(REPO)]))
     env.pop("NUMBA_CACHE_DIR", None)
     return subprocess.run(
-        [sys.executable, "-c", RUN.format(cls=cls)],
+        [sys.executable, "-c", code.format(cls=cls)],
         cwd=where,
         env=env,
         capture_output=True,
@@ -72,23 +73,10 @@ def test_the_stale_cache_notice_is_given_once_per_process(tmp_path: Path) -> Non
         "import numpy as np, mod, mod2; "
         "print(mod.total(mod.{cls}(np.ones(3))) + mod2.total(mod2.{cls}(np.ones(3))))"
     )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(REPO)]))
-    env.pop("NUMBA_CACHE_DIR", None)
-
-    def run(cls: str) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-c", both.format(cls=cls)],
-            cwd=tmp_path,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
-
-    assert run("KernelTask").returncode == 0
+    assert _run(tmp_path, "KernelTask", both).returncode == 0
     for name in ("mod", "mod2"):
         (tmp_path / f"{name}.py").write_text(MODULE.replace("KernelTask", "StepTask"))
-    second = run("StepTask")
+    second = _run(tmp_path, "StepTask", both)
     assert second.returncode == 0 and second.stdout.strip() == "6.0", second.stderr
     assert second.stderr.count("numba's cache of") == 1, second.stderr
 
