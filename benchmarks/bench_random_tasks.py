@@ -3,6 +3,7 @@
     python benchmarks/bench_random_tasks.py                 # 32 tasks, 100 episodes each
     python benchmarks/bench_random_tasks.py --tasks 8 --episodes 30 --setting mc
     python benchmarks/bench_random_tasks.py --json out.json --markdown out.md
+    python benchmarks/bench_random_tasks.py --optimal       # also the optimal policy, same draws
 
 The tasks are ``relplan.gen.random_tasks.solvable_tasks(--tasks, --seed)``: random tasks
 the exact solver solves within their horizon, with an optimal success probability P* of
@@ -13,6 +14,13 @@ task with its standard error sqrt(s (1 - s) / n) / P*, then the distribution ove
 mean, worst, quartiles, and how many reach 95 % and 80 % of P*. The success rate of a
 finite number of episodes is noisy: with 100 episodes and P* = 0.7 one standard error of
 the ratio is about 0.065 for a planner as good as the optimum.
+
+``--optimal`` also plays the exact solver's optimal policy
+(:class:`relplan.plan.exact_policy.ExactPolicyPlanner`) through the same episodes, seed 0:
+the world's draws are keyed by the episode, not by the planner, so both meet the same
+luck, and the ratio of the two success rates (success / optimal policy's success) is
+reported next to success / P*. Where the optimum itself fails often, P* over ``n``
+episodes is mostly the world's luck; the ratio of the two rates takes it out.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from relplan.ground import ground
 from relplan.lang import load_text
 from relplan.plan.defaults import DEFAULT, PlannerSetting, build_planner
 from relplan.plan.episode import run_episodes
+from relplan.plan.exact_policy import ExactPolicyPlanner
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -54,6 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--setting", choices=list(SETTINGS), default="default")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--markdown", type=Path, default=None)
+    p.add_argument(
+        "--optimal",
+        action="store_true",
+        help="also run the optimal policy on the same episodes (success / its success)",
+    )
     args = p.parse_args(argv)
     setting = SETTINGS[args.setting]
     print(f"CPU: {cpu_name()}; setting {args.setting}: {setting.describe()}", flush=True)
@@ -78,10 +92,18 @@ def main(argv: list[str] | None = None) -> int:
             "se": math.sqrt(s * (1 - s) / n) / ps,
             "ms_per_decision": 1000 * summary.seconds_per_decision,
         }
+        extra = ""
+        if args.optimal:
+            best = run_episodes(task, ExactPolicyPlanner(task), args.episodes, seed=0)
+            so = best.success_rate
+            row["optimal_success"] = so
+            row["optimal_ratio"] = s / so if so > 0 else math.nan
+            extra = f", optimal policy {so:.2f} (ratio {row['optimal_ratio']:.3f})"
         rows.append(row)
         print(
             f"task {st.seed:4d}: {st.states:5d} states, P* = {ps:.3f}, success {s:.2f}, "
-            f"ratio {row['ratio']:.3f} ± {row['se']:.3f}, {row['ms_per_decision']:.1f} ms/decision",
+            f"ratio {row['ratio']:.3f} ± {row['se']:.3f}{extra}, "
+            f"{row['ms_per_decision']:.1f} ms/decision",
             flush=True,
         )
     ratios = np.array([r["ratio"] for r in rows])
@@ -98,6 +120,16 @@ def main(argv: list[str] | None = None) -> int:
         f"{int((ratios >= 0.8).sum())} reach 80 %; "
         f"{time.perf_counter() - t_start:.0f} s wall"
     )
+    if args.optimal:
+        opt = np.array([r["optimal_ratio"] for r in rows])
+        w = min(rows, key=lambda r: r["optimal_ratio"])
+        summary_text += (
+            f"\nsuccess / the optimal policy's success on the same episodes: mean "
+            f"{np.nanmean(opt):.3f}, worst {np.nanmin(opt):.3f} (task {w['seed']}: "
+            f"{w['success']:.2f} against {w['optimal_success']:.2f}); "
+            f"{int((opt >= 0.95).sum())} of {len(rows)} reach 95 %, "
+            f"{int((opt >= 0.8).sum())} reach 80 %"
+        )
     print(summary_text, flush=True)
     if args.json is not None:
         tmp = args.json.with_name(f".{args.json.name}.tmp")
@@ -107,13 +139,20 @@ def main(argv: list[str] | None = None) -> int:
         lines = [
             summary_text.replace("\n", " "),
             "",
-            "| task | states | P* | success | success / P* | ms / decision |",
-            "| ---: | ---: | ---: | ---: | ---: | ---: |",
+            "| task | states | P* | success | success / P* | ms / decision |"
+            + (" optimal policy | success / its |" if args.optimal else ""),
+            "| ---: | ---: | ---: | ---: | ---: | ---: |"
+            + (" ---: | ---: |" if args.optimal else ""),
         ]
         for r in rows:
             lines.append(
                 f"| {r['seed']} | {r['states']} | {r['p_star']:.3f} | {r['success']:.2f} "
                 f"| {r['ratio']:.3f} ± {r['se']:.3f} | {r['ms_per_decision']:.1f} |"
+                + (
+                    f" {r['optimal_success']:.2f} | {r['optimal_ratio']:.3f} |"
+                    if args.optimal
+                    else ""
+                )
             )
         tmp = args.markdown.with_name(f".{args.markdown.name}.tmp")
         tmp.write_text("\n".join(lines) + "\n")

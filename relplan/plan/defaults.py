@@ -43,6 +43,8 @@ class PlannerSetting:
     init: Literal["none", "heuristic"] = "none"  # thts
     init_visits: int = 1  # thts
     init_samples: int | None = None  # thts (None: its default)
+    init_ends: bool | None = None  # thts (None: its default)
+    risk: bool = False  # thts: leaf and initial values weigh running activities' dead ends
 
     def with_heuristic(self, name: str, depth: int | None = None) -> PlannerSetting:
         """The same setting with heuristic ``name`` (at ``depth``, or the setting's own
@@ -114,6 +116,8 @@ def build_planner(
             init=s.init,
             init_visits=s.init_visits,
             **({} if s.init_samples is None else {"init_samples": s.init_samples}),
+            **({} if s.init_ends is None else {"init_ends": s.init_ends}),
+            risk=s.risk,
             wave=s.wave,
             rollout_dead_ends=s.rollout_dead_ends,
         )

@@ -45,7 +45,7 @@ time units after its start (or its remaining timer, for an activity running in t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -178,6 +178,28 @@ def determinise(task: GroundTask) -> Determinisation:
         goal=goal,
         goal_reachable=task.goal_reachable,
     )
+
+
+def without_risky_outcomes(det: Determinisation) -> Determinisation:
+    """The determinisation without the outcomes of world rules that could have gone into a
+    declared dead end: where a random world rule (an activity's end, say) has an outcome
+    that adds a fact some ``deadend`` conjunction needs, its other outcomes are dropped, so
+    that a relaxed plan cannot count on the rule's luck. (The dangerous outcome itself
+    stays: it only adds the dead end's facts.) The estimate of the safe ways to the goal;
+    inf where only risky ones lead there (see relplan.plan.thts.risk)."""
+    task = det.task
+    deadly = {f for c in task.deadends for f in c.pos}
+    risky: set[tuple[int, int]] = set()
+    for w in task.world_rules:
+        if len(w.outcomes) < 2:
+            continue
+        bad = {k for k, e in enumerate(w.outcomes) if deadly & {*e.adds}}
+        if bad:
+            risky.update((w.index, k) for k in range(len(w.outcomes)) if k not in bad)
+    ops = tuple(
+        op for op in det.operators if not (op.kind == "world" and (op.source, op.outcome) in risky)
+    )
+    return replace(det, operators=ops)
 
 
 def _adds(effect: Effect, not_of: dict[int, int]) -> tuple[int, ...]:

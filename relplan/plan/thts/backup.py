@@ -9,7 +9,12 @@
   over its decisions that have an estimate, ``V(s) = max_a Q(s, a)``; a leaf's value is its
   evaluation (rollout or heuristic). DP-UCT would weight outcomes by their probabilities,
   which the engine does not give for chained world rules (one resulting state can come
-  from several draws), so the sampled frequencies stand in for them.
+  from several draws), so the sampled frequencies stand in for them. The exception is
+  the part of a WAIT's outcome that :mod:`.risk` knows: with the risk valued, the chance
+  ``q`` that the activities a WAIT ends end in a dead end comes from the rules'
+  probabilities, and ``Q = q · V_dead + (1 - q) · (the sampled expectation over the
+  children that are not dead ends)``: a few lucky samples of a risky end do not make it
+  look safe, and one unlucky sample does not make it look certain.
 
 **Self-loops** (``loop`` on, both backups): an outcome that leaves the state as it was
 (an idle WAIT, a try that failed and changed nothing) reaches the same state one
@@ -37,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from relplan.plan.thts.select import MAXUCT, q_estimate
+from relplan.plan.thts.step import DEAD_END, RUNNING
 from relplan.sim.jit import njit
 
 
@@ -66,15 +72,37 @@ def loop_value(tree, node, backup):  # pragma: no cover - compiled
 def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
     """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children
     (``node``'s decision; a self-loop child is worth :func:`loop_value`)."""
+    q = tree.c_dead[j]
+    known = q > 0.0  # (NaN: not computed)
     s = 0.0
     n = 0
     ch = tree.c_child[j]
     while ch >= 0:
+        if known and is_dead(tree, ch):
+            ch = tree.sibling[ch]
+            continue
         v = loop_value(tree, node, backup) if tree.loop[ch] else tree.v[ch]
         s += tree.count[ch] * (tree.reward[ch] + gamma * v)
         n += tree.count[ch]
         ch = tree.sibling[ch]
-    return s / n if n > 0 else 0.0
+    if not known:
+        return s / n if n > 0 else 0.0
+    if n > 0:
+        rest = s / n
+    elif tree.c_init_n[j] > 0:
+        rest = tree.c_init[j]
+    else:
+        rest = tree.c_dead_v[j]
+    return q * tree.c_dead_v[j] + (1.0 - q) * rest
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def is_dead(tree, node):  # pragma: no cover - compiled
+    """The node is a dead end: declared (its end flag), or proven by the relaxation (it was
+    labelled solved while running, before it was ever expanded)."""
+    if tree.flag[node] == DEAD_END:
+        return True
+    return tree.flag[node] == RUNNING and tree.solved[node] and tree.cn0[node] < 0
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")

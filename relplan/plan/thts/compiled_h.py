@@ -23,10 +23,20 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.ground.task import GroundTask
-from relplan.plan.relaxation import H_MAX, RelaxedTables, Scratch, evaluate_in, new_scratch
+from relplan.plan.determinise import without_risky_outcomes
+from relplan.plan.relaxation import (
+    H_MAX,
+    RelaxedTables,
+    Scratch,
+    compile_relaxed,
+    evaluate_in,
+    new_scratch,
+)
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
+from relplan.plan.thts.risk import RiskTables, dead_masses, risk_tables
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
+from relplan.sim.step import StepTask
 
 
 class Relaxed(NamedTuple):
@@ -40,15 +50,35 @@ class Relaxed(NamedTuple):
     params: ValueParams
     code: np.ndarray  # (1,) int64: relaxation.GOAL_COUNT / H_MAX / H_ADD / H_FF; -1 none
     timed: np.ndarray  # (1,) bool: the time tables count
+    risk: RiskTables  # the running activities' dead-end risk (:mod:`.risk`; off: on[0] False)
+    safe_tables: RelaxedTables  # with the risk: the estimate without risky world outcomes
+    safe_scratch: Scratch
+    safe_time_tables: RelaxedTables
+    safe_time_scratch: Scratch
 
 
-def relaxed_for(heuristic: object) -> Relaxed | None:
-    """The compiled form of ``heuristic`` when it has one (see the module docstring)."""
+def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed | None:
+    """The compiled form of ``heuristic`` when it has one (see the module docstring), on
+    the step task ``st``; ``risk``: its values weigh the dead-end risk of the activities
+    running in the state (:mod:`.risk`)."""
     if not isinstance(heuristic, RelaxedHeuristic):
         return None
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
+    rk = risk_tables(st, on=risk)
+    st_, stt = t, tt
+    if rk.on[0]:
+        # the estimate on the safe ways (relaxed plans that do not count on luck where a
+        # dead end was possible), falling back on the full one where only risky ways lead
+        task = heuristic.task
+        safe = without_risky_outcomes(heuristic.determinisation)
+        if len(safe.operators) < len(heuristic.determinisation.operators):
+            st_ = compile_relaxed(task, "decisions", safe, heuristic.negative)
+            if heuristic.time_tables is not None:
+                stt = compile_relaxed(task, "time", safe, heuristic.negative)
+            else:
+                stt = st_
     return Relaxed(
         t,
         new_scratch(t),
@@ -60,6 +90,11 @@ def relaxed_for(heuristic: object) -> Relaxed | None:
         heuristic.params,
         np.array([heuristic.code]),
         np.array([heuristic.time_tables is not None]),
+        rk,
+        st_,
+        new_scratch(st_),
+        stt,
+        new_scratch(stt),
     )
 
 
@@ -67,7 +102,6 @@ def relaxed_for(heuristic: object) -> Relaxed | None:
 def _stand_in() -> tuple[RelaxedTables, ValueParams]:
     from relplan.ground import ground
     from relplan.lang.load import load_text
-    from relplan.plan.relaxation import compile_relaxed
     from relplan.sim.kernel import _WARMUP_RULES
 
     task: GroundTask = ground(load_text(_WARMUP_RULES, name="<stand-in>").domain)
@@ -78,7 +112,33 @@ def no_relaxed() -> Relaxed:
     tables, params = _stand_in()
     sc = new_scratch(tables)
     no = np.array([False])
-    return Relaxed(tables, sc, tables, sc, tables, sc, no, params, np.array([-1]), no.copy())
+    off = RiskTables(
+        on=no.copy(),
+        proven=no.copy(),
+        ptr=np.zeros(1, dtype=np.int64),
+        rules=np.zeros(0, dtype=np.int64),
+        words=np.zeros((2, 1), dtype=np.uint64),
+        timers=np.zeros(1),
+        save_w=np.zeros(1, dtype=np.uint64),
+        save_t=np.zeros(1),
+    )
+    return Relaxed(
+        tables,
+        sc,
+        tables,
+        sc,
+        tables,
+        sc,
+        no,
+        params,
+        np.array([-1]),
+        no.copy(),
+        off,
+        tables,
+        sc,
+        tables,
+        sc,
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -87,7 +147,13 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
     h = inf there."""
     unpack(st, words, timers, facts, ftimers)
-    h = evaluate_in(rx.tables, rx.scratch, facts, ftimers, rx.code[0])
+    safe = rx.risk.on[0]
+    h = np.inf
+    if safe:
+        h = evaluate_in(rx.safe_tables, rx.safe_scratch, facts, ftimers, rx.code[0])
+        safe = np.isfinite(h)
+    if not safe:
+        h = evaluate_in(rx.tables, rx.scratch, facts, ftimers, rx.code[0])
     if np.isfinite(h) and rx.separate_dead[0]:
         # as RelaxedHeuristic._costs: the dead ends come from h_max with not-facts, which
         # sees the dead ends only a negative precondition makes (the estimate may ignore them)
@@ -95,5 +161,51 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
             h = np.inf
     h_time = 0.0
     if rx.timed[0] and np.isfinite(h):
-        h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
-    return value_of(rx.params, h, h_time, steps), np.isinf(h)
+        if safe:
+            h_time = evaluate_in(
+                rx.safe_time_tables, rx.safe_time_scratch, facts, ftimers, rx.code[0]
+            )
+        else:
+            h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
+    v = value_of(rx.params, h, h_time, steps)
+    if rx.risk.on[0] and np.isfinite(h):
+        ok, declared, proven, wait = dead_masses(
+            rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False
+        )
+        if ok < 1.0:
+            v = ok * v + (1.0 - ok) * _dead_value(rx, st, declared, proven, wait, steps)
+    return v, np.isinf(h)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - compiled
+    """The value of the dead ends an activity's end leads to, declared ones (the WAIT that
+    reveals one pays its step, its time and the dead-end cost, and the episode ends) and
+    proven ones (that WAIT, then the heuristic's dead-end value) mixed by their masses."""
+    step = -st.step_cost - st.time_cost * (0.0 if np.isinf(wait) else wait)
+    v_declared = step - st.dead_end_cost
+    v_proven = step + st.gamma * value_of(rx.params, np.inf, 0.0, steps + 1)
+    return (declared * v_declared + proven * v_proven) / (declared + proven)
+
+
+@njit(cache=True, nogil=True)
+def wait_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
+    dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from
+    the state, and whether some are undeclared ones h_max proves. (0, 0, False) when the
+    risk is not valued."""
+    if not rx.risk.on[0]:
+        return 0.0, 0.0, False
+    ok, declared, proven, wait = dead_masses(
+        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, True
+    )
+    if ok >= 1.0:
+        return 0.0, 0.0, False
+    return 1.0 - ok, _dead_value(rx, st, declared, proven, wait, steps), proven > 0.0
+
+
+@njit(cache=True, nogil=True)
+def proven_dead(rx, st, words, timers, facts, ftimers):  # pragma: no cover - compiled
+    """h_max on the dead-end tables proves the goal unreachable from the state."""
+    unpack(st, words, timers, facts, ftimers)
+    return np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, H_MAX))

@@ -22,6 +22,16 @@ no activity runs (at most one WAIT per activity slot), and ``Q₀`` is the retur
 whole sample plus ``V̂`` of where it ended: the first step of a durative decision is its
 start *and* its end, as the first step of an instant one is its outcome.
 
+**Risk** (``risk``, :mod:`.risk`): sampled ends see a risk of 0.2 once in five per
+sample, and the max over a node's decisions then picks the decision whose samples missed
+it. With the risk valued, the part of each WAIT's outcome that is known is counted
+exactly instead: before a WAIT of the sample, ``q`` (the chance that the activities it
+ends end in a dead end) and their value ``V_dead`` come from the rules' probabilities;
+the sample adds ``q · V_dead``, goes on with weight ``1 - q``, and an end drawn as a dead
+end is redrawn (up to :data:`RETRIES` times), so the sample follows the rest of the
+distribution. A WAIT valued as the decision itself does the same through its samples
+that did not end in a dead end (and keeps ``q`` for :func:`.backup.chance_value`).
+
 **Samples** (``init_samples`` K): a decision whose sample drew a random choice (its own
 outcome, or a world rule's while its activities ended) is sampled K times and ``Q₀`` is
 the mean; a deterministic one once. One sample sees a risk of 0.2 once in five; K = 8
@@ -34,8 +44,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.plan.thts.compiled_h import relaxed_value
-from relplan.plan.thts.step import RUNNING, STUCK, copy_into, step_node
+from relplan.plan.thts.compiled_h import proven_dead, relaxed_value, wait_risk
+from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.jit import njit
 from relplan.sim.step import applicable_list, stream_key
@@ -46,6 +56,7 @@ KIND_LEAF = 0  # entry kinds: a trial's truncated rollout tail, or an initialisa
 KIND_INIT = 1
 OK = 0
 CHAINING = 2
+RETRIES = 8  # redraws of an activity's end that came out a dead end (its known part)
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
@@ -96,6 +107,15 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
         e0 = wv.n_e[0]
         total = 0.0
         k = 0
+        q = 0.0  # a WAIT's known dead-end mass (backup.chance_value), its samples' rest
+        if a == 0 and st.has_wait and rx.code[0] >= 0:
+            q, vd, _ = wait_risk(
+                rx, st, tree.words[node], tree.timers[node], wv.f_row, wv.f_timers, tree.steps[node]
+            )
+            tree.c_dead[j] = q
+            tree.c_dead_v[j] = vd
+        rest = 0.0
+        k_rest = 0
         for m in range(samples):
             seen_steps[m] = -1
         while k < samples:
@@ -114,9 +134,31 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                 waits = 0
                 while flag == RUNNING and waits < cap and any_running(rt):
                     waits += 1
+                    qw, vw, proven = wait_risk(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+                    if qw > 0.0:
+                        copy_into(rx.risk.save_w, rw)
+                        copy_into(rx.risk.save_t, rt)
                     r, flag, dur, rnd = step_node(st, rw, rt, steps, 0, sk, sc)
                     if flag < 0:
                         return CHAINING
+                    if 0.0 < qw < 1.0:
+                        # the dead-end part of this end is known: count it exactly, and go
+                        # on with a draw of the rest (redrawn while it is a dead end)
+                        tries = 0
+                        while tries < RETRIES and (
+                            flag == DEAD_END
+                            or (proven and proven_dead(rx, st, rw, rt, wv.f_row, wv.f_timers))
+                        ):
+                            tries += 1
+                            copy_into(rw, rx.risk.save_w)
+                            copy_into(rt, rx.risk.save_t)
+                            r, flag, dur, rnd = step_node(
+                                st, rw, rt, steps, 0, stream_key(sk, tries), sc
+                            )
+                            if flag < 0:
+                                return CHAINING
+                        g += disc * qw * vw
+                        disc *= 1.0 - qw
                     g += disc * r
                     disc *= gamma
                     elapsed += dur
@@ -130,20 +172,31 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                     if seen_h[m] == h and seen_steps[m] == steps:
                         hv = seen_v[m]
                         break
+                dead = False
                 if np.isnan(hv):
-                    hv, _ = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+                    hv, dead = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
                 seen_h[k], seen_v[k], seen_steps[k] = h, hv, steps
                 total += g + disc * hv
+                if not dead:
+                    rest += g + disc * hv
+                    k_rest += 1
             elif flag == RUNNING:
                 t = tree.time[node] + elapsed
                 push_entry(wv, rw, rt, t, steps, last, KIND_INIT, j, g, disc)
             else:
                 total += g
+                if flag != DEAD_END:
+                    rest += g
+                    k_rest += 1
             k += 1
             if not drawn:
                 break
         tree.c_init_n[j] = init_visits
         tree.c_init[j] = total / k  # the queued samples add their share in finish_wave
+        if q > 0.0:
+            tree.c_init[j] = q * tree.c_dead_v[j] + (1.0 - q) * (
+                rest / k_rest if k_rest > 0 else tree.c_init[j]
+            )
         for e in range(e0, wv.n_e[0]):
             wv.e_base[e] /= k
             wv.e_mult[e] /= k

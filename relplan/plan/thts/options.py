@@ -22,6 +22,9 @@ class THTSOptions:
     init_visits: int = 1  # the initial value's weight, in virtual visits
     init_samples: int = 8  # samples of a random decision's initial value (their mean)
     init_ends: bool = True  # a started activity's sample runs on (WAITs) until it ends
+    # a compiled relaxation's values weigh the chance that the activities running in the
+    # state end in a dead end (:mod:`relplan.plan.thts.risk`)
+    risk: bool = False
     wave: int | None = None  # trials per batch (None: 1, or round(sqrt(N)) with a heuristic)
     reuse: bool = True  # keep the subtree of the state reached between real steps
     solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)

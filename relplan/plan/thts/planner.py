@@ -73,7 +73,7 @@ class THTSPlanner:
         # a relaxation heuristic runs inside the compiled search (values and dead-end
         # labels); any other is asked, once per wave, where a value is wanted: truncated
         # leaves or initialisation
-        rx = relaxed_for(heuristic)
+        rx = relaxed_for(heuristic, st, opts.risk)
         self.rx = rx if rx is not None else no_relaxed()
         wanted = opts.depth is not None or opts.init == "heuristic"
         self.heuristic = heuristic if (rx is None and wanted) else None

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.backup import backup_trial, loop_value
-from relplan.plan.thts.compiled_h import relaxed_value
+from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
@@ -167,6 +167,12 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
         j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, key, t)
         tree.c_virtual[j] += 1
         a = tree.c_action[j]
+        if a == 0 and st.has_wait and np.isnan(tree.c_dead[j]):
+            q, vd, _ = wait_risk(
+                rx, st, tree.words[node], tree.timers[node], wv.f_row, wv.f_timers, tree.steps[node]
+            )
+            tree.c_dead[j] = q
+            tree.c_dead_v[j] = vd
         copy_into(rw, tree.words[node])
         copy_into(rt, tree.timers[node])
         r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)

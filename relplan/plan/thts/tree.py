@@ -62,6 +62,9 @@ class Tree(NamedTuple):
     c_child: np.ndarray  # (K,) int64 first child decision node, -1: none yet
     c_det: np.ndarray  # (K,) int64 -1 unknown, 0 stochastic, 1 deterministic
     c_solved: np.ndarray  # (K,) bool
+    # a WAIT's known dead-end mass (the activities it ends; :mod:`.risk`), NaN: not computed
+    c_dead: np.ndarray  # (K,) float64
+    c_dead_v: np.ndarray  # (K,) float64 the value of those dead ends (their reward)
     # [decision nodes used, chance nodes used]
     size: np.ndarray  # (2,) int64
     # [lowest, highest] trial return seen (UCB1's scale)
@@ -71,8 +74,10 @@ class Tree(NamedTuple):
 _DN = (
     "words timers time steps last flag hash n v solved pending cn0 ncn reward count sibling loop"
 ).split()
-_CN = "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved".split()
-_FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1}
+_CN = (
+    "c_action c_n c_virtual c_w c_best c_q c_init c_init_n c_child c_det c_solved c_dead c_dead_v"
+).split()
+_FILL = {"cn0": -1, "sibling": -1, "c_child": -1, "c_det": -1, "last": -1, "c_dead": np.nan}
 
 
 def make_tree(n_words: int, n_timers: int, dn_cap: int = 64, cn_cap: int = 256) -> Tree:
@@ -94,6 +99,8 @@ def make_tree(n_words: int, n_timers: int, dn_cap: int = 64, cn_cap: int = 256) 
         "c_q": np.float64,
         "c_init": np.float64,
         "c_solved": np.bool_,
+        "c_dead": np.float64,
+        "c_dead_v": np.float64,
     }
     arrays = {}
     for name in _DN:
@@ -264,6 +271,8 @@ def add_chance_nodes(tree, node, idx, k):  # pragma: no cover - compiled
         tree.c_child[j] = -1
         tree.c_det[j] = -1
         tree.c_solved[j] = False
+        tree.c_dead[j] = np.nan
+        tree.c_dead_v[j] = 0.0
     tree.size[1] = c0 + k
     tree.cn0[node] = c0
     tree.ncn[node] = k

@@ -1,0 +1,205 @@
+"""thts's risk of running activities (relplan.plan.thts.risk): the dead-end mass of their
+ends, the values it gives leaves and initialisation, and a WAIT's known dead-end part in
+the partial-Bellman backup."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from testsupport import task_from_text
+
+from relplan.plan.determinise import without_risky_outcomes
+from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+from relplan.plan.protocol import make_simulator_for
+from relplan.plan.relaxation import compile_relaxed, h_add_one
+from relplan.plan.relaxed_heuristic import value_of
+from relplan.plan.thts import THTSOptions, THTSPlanner
+from relplan.plan.thts.backup import chance_value
+from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
+from relplan.plan.thts.risk import dead_masses
+from relplan.plan.thts.select import MAXUCT
+from relplan.sim import step as ST
+
+# two agents, two items; the risky way ends in a broken item (a declared dead end) with 0.4
+# when the activity ends, the safe way takes two activities and never breaks anything.
+# `slow` is risky too, with a longer activity, so two risks end at different times.
+RISKY = """
+domain risky
+types { agent, item }
+objects { R1, R2 : agent  A, B : item }
+predicates { (half item) (done item) (broken item) (busy thing) }
+activities { (safe agent item) (risky agent item) (slow agent item) }
+options { wait = on horizon = 30 }
+rewards { goal = 100 step_cost = 1 dead_end = 100 }
+DecisionRule start_safe { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (broken X)! } { (safe G X)=1.0 (busy G) (busy X) } }
+Rule end_safe { G: agent, X: item { (Terminate safe G X) (half X)! }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X) } }
+Rule end_safe_again { G: agent, X: item { (Terminate safe G X) (half X) }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X)! (done X) } }
+DecisionRule start_risky { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (risky G X)=1.0 (busy G) (busy X) } }
+Rule end_risky { G: agent, X: item { (Terminate risky G X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (done X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (broken X) }
+  p=[.6 .4] }
+DecisionRule start_slow { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (slow G X)=2.0 (busy G) (busy X) } }
+Rule end_slow { G: agent, X: item { (Terminate slow G X) }
+  { (Terminate slow G X)! (slow G X)! (busy G)! (busy X)! (done X) }
+  { (Terminate slow G X)! (slow G X)! (busy G)! (busy X)! (broken X) }
+  p=[.5 .5] }
+start { }
+goal { (done A) (done B) }
+deadend { X: item { (broken X) } }
+"""
+
+# the same without the dead-end declaration: a broken item can never be started again
+# (every start needs (broken X)!), so the goal is out of reach, which only h_max proves
+UNDECLARED = RISKY.replace("deadend { X: item { (broken X) } }", "")
+
+
+def _planner(text, name, **kw):
+    task = task_from_text(text, name)
+    h = make_heuristic("hadd", HeuristicRequest(task=task))
+    opts = THTSOptions(rollouts=kw.pop("rollouts", 1), init="heuristic", backup="maxuct", **kw)
+    return task, THTSPlanner(task, opts, h)
+
+
+@pytest.fixture(scope="module")
+def risky():
+    return _planner(RISKY, "risky.rules", risk=True, init_ends=False)
+
+
+def _after(task, planner, *names):
+    """The state after the named decisions from the start (no randomness in starts)."""
+    st = planner.st
+    w, t = ST.initial(st, 1)
+    w, t = w[0].copy(), t[0].copy()
+    sc = ST.scratch_for(st)
+    assert ST.start(st, w, t, np.uint64(7), sc) == ST.LIVE
+    for k, name in enumerate(names):
+        _, _, status = ST.step(st, w, t, task.decision_index(name), np.uint64(7), k + 1, sc)
+        assert status == ST.LIVE
+    return w, t
+
+
+def _masses(planner, w, t, next_only=False):
+    rx, f = planner.rx, np.zeros(planner.st.n_facts, dtype=bool)
+    args = (rx.risk, planner.st, rx.dead_tables, rx.dead_scratch, w, t, f, np.zeros(f.size))
+    return dead_masses(*args, next_only)
+
+
+def test_the_dead_end_mass_of_running_activities(risky):
+    task, planner = risky
+    ok, declared, proven, wait = _masses(planner, *_after(task, planner, "start_risky R1 A"))
+    assert (ok, declared, proven, wait) == pytest.approx((0.6, 0.4, 0.0, 1.0))
+    ok, declared, proven, _ = _masses(planner, *_after(task, planner, "start_safe R1 A"))
+    assert (ok, declared, proven) == (1.0, 0.0, 0.0)
+    both = _after(task, planner, "start_risky R1 A", "start_slow R2 B")
+    ok, declared, proven, wait = _masses(planner, *both)
+    assert (ok, declared, proven, wait) == pytest.approx((0.6 * 0.5, 1 - 0.3, 0.0, 1.0))
+    # the next WAIT ends only the short activity: its risk, not the slow one's
+    ok, declared, _, wait = _masses(planner, *both, next_only=True)
+    assert (ok, declared, wait) == pytest.approx((0.6, 0.4, 1.0))
+
+
+def test_an_undeclared_dead_end_is_found_by_h_max():
+    task, planner = _planner(UNDECLARED, "undeclared.rules", risk=True)
+    ok, declared, proven, _ = _masses(planner, *_after(task, planner, "start_risky R1 A"))
+    assert (ok, declared, proven) == pytest.approx((0.6, 0.0, 0.4))
+
+
+def test_the_safe_determinisation_drops_the_lucky_outcomes_of_risky_ends(risky):
+    task, planner = risky
+    h = planner_h(task)
+    det = h.determinisation
+    safe = without_risky_outcomes(det)
+    gone = {op.name for op in det.operators} - {op.name for op in safe.operators}
+    # the good outcomes of the two risky ends, for both agents and items (8 operators)
+    assert len(gone) == 8
+    assert all(n.startswith(("end_risky", "end_slow")) and n.endswith("#1") for n in gone)
+    # the ends that break stay: they only add the dead end's facts
+    assert any(op.name.startswith("end_risky") and op.name.endswith("#2") for op in safe.operators)
+
+
+def test_a_leaf_value_weighs_the_risk(risky):
+    # V = 0.6 V_safe + 0.4 (-1 - 100): the WAIT that reveals the break pays its step and
+    # the dead-end cost; V_safe is h_add on the safe determinisation
+    task, planner = risky
+    w, t = _after(task, planner, "start_risky R1 A")
+    f = np.zeros(task.n_facts, dtype=bool)
+    v_risk, dead = relaxed_value(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1)
+    assert not dead
+    h = planner_h(task)
+    tables = compile_relaxed(task, "decisions", without_risky_outcomes(h.determinisation), "ignore")
+    facts, timers = np.zeros((1, task.n_facts), dtype=bool), np.zeros((1, task.n_facts))
+    ST.decode(planner.st, w[None], t[None], facts, timers)
+    h_safe = h_add_one(tables, facts[0], timers[0])
+    assert np.isfinite(h_safe)
+    v_safe = value_of(h.params, h_safe, 0.0, 1)
+    assert v_risk == pytest.approx(0.6 * v_safe + 0.4 * (-1.0 - 100.0))
+    q, v, proven = wait_risk(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1)
+    assert (q, v, proven) == pytest.approx((0.4, -101.0, False))
+
+
+def test_without_sampling_the_ends_the_initial_values_see_the_risk(risky):
+    # init_ends off: Q0 = r + V(s') right after the start; with the risk valued the
+    # shortcut's 0.4 chance of a dead end shows, without it the relaxation's optimism wins
+    task, planner = risky
+    safe, risky_a = task.decision_index("start_safe R1 A"), task.decision_index("start_risky R1 A")
+    start = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    planner.plan(start, np.random.default_rng(0))
+    init = _root_init(planner)
+    assert init[risky_a] < init[safe] - 20.0
+    blind = THTSPlanner(task, dataclasses.replace(planner.options, risk=False), planner_h(task))
+    blind.plan(start, np.random.default_rng(0))
+    assert _root_init(blind)[risky_a] > _root_init(blind)[safe]
+
+
+def planner_h(task):
+    return make_heuristic("hadd", HeuristicRequest(task=task))
+
+
+def _root_init(planner):
+    tree, root = planner.tree, planner.root
+    return {
+        int(tree.c_action[j]): float(tree.c_init[j])
+        for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root])
+    }
+
+
+def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
+    # from a state where the risky activity runs, the WAIT's value is
+    # 0.4 * (-101) + 0.6 * (the sampled children that are not dead ends), however
+    # many of the trials happened to draw the break
+    task, planner = _planner(RISKY, "risky.rules", risk=True, rollouts=60)
+    sim = make_simulator_for(task)
+    bs = sim.reset(1, np.random.default_rng(0))
+    sim.step(bs, np.array([task.decision_index("start_risky R1 A")]), np.random.default_rng(0))
+    planner.plan(bs, np.random.default_rng(3))
+    tree, root = planner.tree, planner.root
+    (j,) = [
+        j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root]) if tree.c_action[j] == 0
+    ]
+    assert tree.c_dead[j] == pytest.approx(0.4)
+    assert tree.c_dead_v[j] == pytest.approx(-101.0)
+    live, dead = [], 0
+    ch = tree.c_child[j]
+    while ch >= 0:
+        if tree.flag[ch] == ST.DEAD_END:
+            dead += tree.count[ch]
+        else:
+            live.append((tree.count[ch], tree.reward[ch] + tree.v[ch]))
+        ch = tree.sibling[ch]
+    assert live and dead  # both outcomes were sampled
+    rest = sum(n * v for n, v in live) / sum(n for n, _ in live)
+    assert tree.c_q[j] == pytest.approx(0.4 * -101.0 + 0.6 * rest)
+    assert chance_value(tree, root, j, 1.0, MAXUCT) == pytest.approx(tree.c_q[j])
+
+
+def test_the_risk_is_off_unless_asked():
+    _, planner = _planner(RISKY, "risky.rules")
+    assert not planner.rx.risk.on[0]
