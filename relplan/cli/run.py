@@ -71,7 +71,8 @@ def run(
         None,
         "--rollouts",
         "-n",
-        help="Rollouts (simulations) per step [default: 100].",
+        help="Rollouts (simulations) per step [default: 100; the default planner's own "
+        "budget without --planner].",
         show_default=False,
     ),
     time_limit: float | None = typer.Option(
@@ -145,6 +146,13 @@ def run(
     init_visits: int = typer.Option(
         1, "--init-visits", help="thts: weight of the heuristic initialisation, in visits."
     ),
+    risk: bool | None = typer.Option(
+        None,
+        "--risk/--no-risk",
+        help="thts with a relaxation heuristic: value the chance that running activities "
+        "end in a dead end (docs/planners.md) [default: on for the default planner].",
+        show_default=False,
+    ),
     episodes: int = typer.Option(10, "--episodes", "-e", help="Episodes to run."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random draw."),
     explore: float = typer.Option(
@@ -181,7 +189,10 @@ def run(
             init = Init(s.init)
         if rollouts is None:
             rollouts = s.rollouts
+        if risk is None:
+            risk = s.risk
     rollouts = 100 if rollouts is None else rollouts
+    risk = bool(risk)
     heuristic = "none" if heuristic is None else heuristic
     first_action = FirstAction.random if first_action is None else first_action
     init = Init.none if init is None else init
@@ -219,6 +230,7 @@ def run(
             backup = None
         if own_init:
             init = Init.none
+        risk = False
         if not quiet:
             err.print(
                 f"note: {task.name} has random durations: the default planner is {s.describe()}",
@@ -263,6 +275,7 @@ def run(
             time_limit=time_limit,
             init=init.value,
             init_visits=init_visits,
+            risk=risk,
             first_action=first_action.value,
             ties=None if ties is None else ties.value,
             rollout_dead_ends=rollout_dead_ends,
@@ -320,6 +333,7 @@ def run(
             "time_limit": time_limit,
             "depth": depth,
             "heuristic": heuristic,
+            "risk": risk,
             "ties": (ties or Ties.random).value if planner is PlannerName.mc else None,
             "seed": seed,
         }
@@ -331,6 +345,7 @@ def run(
         label = f"default planner ({planner.value}"
         label += "" if backup is None else f", backup {backup.value}"
         label += "" if init is Init.none else f", init {init.value}"
+        label += ", risk" if risk else ""
         label += ")"
     _print_summary(task, label, budget, depth, heuristic, summary)
 
@@ -350,6 +365,8 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
     backup = kw["backup"]
     if name is not PlannerName.thts and (kw["init"] != "none" or kw["init_visits"] != 1):
         raise ValueError("--init and --init-visits are thts options")
+    if name is not PlannerName.thts and kw["risk"]:
+        raise ValueError("--risk is a thts option")
     if name is PlannerName.mc:
         from relplan.plan.mc import MCOptions, MCPlanner
 
@@ -384,6 +401,7 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
             wave=kw["wave"],  # type: ignore[arg-type]
             init=kw["init"],  # type: ignore[arg-type]
             init_visits=int(kw["init_visits"]),  # type: ignore[call-overload]
+            risk=bool(kw["risk"]),
         )
         return THTSPlanner(task, opts_t, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
     from relplan.plan.uct import UCTOptions, UCTPlanner

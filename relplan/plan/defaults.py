@@ -66,6 +66,10 @@ class PlannerSetting:
             parts.append(f"heuristic {self.heuristic}")
         if self.init != "none":
             parts.append(f"init {self.init}")
+        if self.init_ends is False:
+            parts.append("init-ends off")
+        if self.risk:
+            parts.append("risk")
         return ", ".join(parts)
 
 
@@ -128,11 +132,13 @@ def build_planner(
 # The default of `relplan run FILE` (see docs/planners.md, "The default planner").
 # THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
 # nodes initialised from h_add on the all-outcomes determinisation (PROST's recipe) and
-# new leaves valued by it, 100 trials per decision; thts's own defaults for the rest
-# (self-loops valued by their parent; initial values sampled on to the end of the running
-# activities, 8 samples of a random decision).
+# new leaves valued by it, the risk of running activities valued (their ends' dead-end
+# mass counted exactly, the estimate on the safe determinisation; thts/risk.py), 60
+# trials per decision; thts's own defaults for the rest (self-loops valued by their
+# parent; initial values sampled on to the end of the running activities, 8 samples of a
+# random decision).
 DEFAULT = PlannerSetting(
-    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=100
+    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=60, risk=True
 )
 
 # thts keys a chance node's children on the exact resulting state and so refuses a task

@@ -171,9 +171,21 @@ def test_no_planner_option_runs_the_default_planner() -> None:
             explicit += ["--rollout-horizon", str(DEFAULT.rollout_horizon)]
     if DEFAULT.init != "none":
         explicit += ["--init", DEFAULT.init]
+    explicit += ["--risk"] if DEFAULT.risk else []
     named = _json(explicit)
     assert named["default_planner"] is False
     assert _without_seconds(named) | {"default_planner": True} == _without_seconds(report)
+
+
+def test_risk_is_a_thts_option() -> None:
+    result = runner.invoke(
+        app,
+        ["run", TOOLBOX, "--planner", "mc", "--risk", "--episodes", "1"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code != 0
+    assert "--risk is a thts option" in result.output
+    assert "Traceback" not in result.output
 
 
 def test_planner_mc_is_the_thesis_planner() -> None:

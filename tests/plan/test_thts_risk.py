@@ -89,7 +89,7 @@ def _after(task, planner, *names):
 def _masses(planner, w, t, next_only=False):
     rx, f = planner.rx, np.zeros(planner.st.n_facts, dtype=bool)
     args = (rx.risk, planner.st, rx.dead_tables, rx.dead_scratch, w, t, f, np.zeros(f.size))
-    return dead_masses(*args, next_only)
+    return dead_masses(*args, next_only, True)
 
 
 def test_the_dead_end_mass_of_running_activities(risky):
@@ -141,7 +141,7 @@ def test_a_leaf_value_weighs_the_risk(risky):
     assert np.isfinite(h_safe)
     v_safe = value_of(h.params, h_safe, 0.0, 1)
     assert v_risk == pytest.approx(0.6 * v_safe + 0.4 * (-1.0 - 100.0))
-    q, v, proven = wait_risk(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1)
+    q, v, proven = wait_risk(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1, True)
     assert (q, v, proven) == pytest.approx((0.4, -101.0, False))
 
 

@@ -170,7 +170,7 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
     v = value_of(rx.params, h, h_time, steps)
     if rx.risk.on[0] and np.isfinite(h):
         ok, declared, proven, wait = dead_masses(
-            rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False
+            rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
         )
         if ok < 1.0:
             v = ok * v + (1.0 - ok) * _dead_value(rx, st, declared, proven, wait, steps)
@@ -189,23 +189,16 @@ def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - co
 
 
 @njit(cache=True, nogil=True)
-def wait_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: no cover
     """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
     dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from
     the state, and whether some are undeclared ones h_max proves. (0, 0, False) when the
-    risk is not valued."""
+    risk is not valued. ``proven`` False: declared dead ends only (cheaper)."""
     if not rx.risk.on[0]:
         return 0.0, 0.0, False
-    ok, declared, proven, wait = dead_masses(
-        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, True
+    ok, declared, by_hmax, wait = dead_masses(
+        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, True, proven
     )
     if ok >= 1.0:
         return 0.0, 0.0, False
-    return 1.0 - ok, _dead_value(rx, st, declared, proven, wait, steps), proven > 0.0
-
-
-@njit(cache=True, nogil=True)
-def proven_dead(rx, st, words, timers, facts, ftimers):  # pragma: no cover - compiled
-    """h_max on the dead-end tables proves the goal unreachable from the state."""
-    unpack(st, words, timers, facts, ftimers)
-    return np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, H_MAX))
+    return 1.0 - ok, _dead_value(rx, st, declared, by_hmax, wait, steps), by_hmax > 0.0

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.plan.thts.compiled_h import proven_dead, relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
 from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.jit import njit
@@ -110,7 +110,14 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
         q = 0.0  # a WAIT's known dead-end mass (backup.chance_value), its samples' rest
         if a == 0 and st.has_wait and rx.code[0] >= 0:
             q, vd, _ = wait_risk(
-                rx, st, tree.words[node], tree.timers[node], wv.f_row, wv.f_timers, tree.steps[node]
+                rx,
+                st,
+                tree.words[node],
+                tree.timers[node],
+                wv.f_row,
+                wv.f_timers,
+                tree.steps[node],
+                True,
             )
             tree.c_dead[j] = q
             tree.c_dead_v[j] = vd
@@ -134,7 +141,9 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                 waits = 0
                 while flag == RUNNING and waits < cap and any_running(rt):
                     waits += 1
-                    qw, vw, proven = wait_risk(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+                    # declared dead ends only: an h_max test per outcome in every sample is
+                    # too dear; undeclared ones are valued at the sample's end
+                    qw, vw, _ = wait_risk(rx, st, rw, rt, wv.f_row, wv.f_timers, steps, False)
                     if qw > 0.0:
                         copy_into(rx.risk.save_w, rw)
                         copy_into(rx.risk.save_t, rt)
@@ -145,10 +154,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                         # the dead-end part of this end is known: count it exactly, and go
                         # on with a draw of the rest (redrawn while it is a dead end)
                         tries = 0
-                        while tries < RETRIES and (
-                            flag == DEAD_END
-                            or (proven and proven_dead(rx, st, rw, rt, wv.f_row, wv.f_timers))
-                        ):
+                        while tries < RETRIES and flag == DEAD_END:
                             tries += 1
                             copy_into(rw, rx.risk.save_w)
                             copy_into(rt, rx.risk.save_t)

@@ -89,12 +89,13 @@ def _outcome_p(thr, r, k):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True, _nrt=False)
 def dead_masses(
-    rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only
+    rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
 ):  # pragma: no cover - compiled
     """(P_ok, mass_declared, mass_proven, wait) of the state ``words``/``timers`` (see the
     module docstring); ``facts``/``ftimers`` are (F,) work rows for the h_max test. With
     ``next_only`` only the activities the next WAIT ends count (those with the least time
-    left); ``wait`` is that time (inf: nothing runs)."""
+    left); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
+    only (no h_max test, which costs a relaxation per outcome)."""
     wait = np.inf
     for s in range(st.n_timers):
         if timers[s] > 0.0 and (words[st.timer_word[s]] & st.timer_bit[s]) != np.uint64(0):
@@ -137,7 +138,7 @@ def dead_masses(
                 if is_dead_end(st, w2):
                     q_dec += p
                     continue
-                if not rk.proven[0]:
+                if not (proven and rk.proven[0]):
                     continue
                 for x in range(T):
                     t2[x] = timers[x]

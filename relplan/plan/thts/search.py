@@ -169,7 +169,14 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
         a = tree.c_action[j]
         if a == 0 and st.has_wait and np.isnan(tree.c_dead[j]):
             q, vd, _ = wait_risk(
-                rx, st, tree.words[node], tree.timers[node], wv.f_row, wv.f_timers, tree.steps[node]
+                rx,
+                st,
+                tree.words[node],
+                tree.timers[node],
+                wv.f_row,
+                wv.f_timers,
+                tree.steps[node],
+                True,
             )
             tree.c_dead[j] = q
             tree.c_dead_v[j] = vd
