@@ -3,6 +3,7 @@
     python benchmarks/bench_transfer.py toolbox            # 3x3..4x5 -> 3x3..6x6
     python benchmarks/bench_transfer.py delivery           # 2-4 parcels -> 6 and 12
     python benchmarks/bench_transfer.py toolbox --planner thts   # the tree search instead
+    python benchmarks/bench_transfer.py toolbox --planner thts --init heuristic  # PROST's
     python benchmarks/bench_transfer.py toolbox --episodes 10 --out /tmp/t   # quicker
 
 For one instance family it
@@ -15,8 +16,10 @@ For one instance family it
    (``--planner mc``, the default) with full random rollouts against rollouts truncated
    after ``--depth`` decisions and valued by the heuristic; or ``thts`` (``--planner
    thts``: MaxUCT backups, as the default planner) with full random rollouts at the
-   leaves against the heuristic's values at the leaves and in new nodes' initialisation
-   (``relplan run``'s default recipe with the lifted model in place of h_add), and
+   leaves against leaves valued by ``--depth`` random decisions (default 5) plus the
+   heuristic's value (``relplan run --heuristic ridge-WL``'s recipe), or, with ``--init
+   heuristic``, the heuristic's values at the leaves and in new nodes' initialisation
+   (the default planner's recipe for h_add, which a learned value misleads), and
 4. solves each test instance exactly where the solver finishes (its optimal success
    probability and expected decisions are the reference).
 
@@ -45,7 +48,7 @@ from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import DatasetWriter, read_dataset
 from relplan.learn.features import FeatureKind
 from relplan.learn.lifted import DEFAULT_ITERATIONS
-from relplan.learn.lifted_heuristic import LiftedRidgeHeuristic
+from relplan.learn.lifted_heuristic import TREE_DEPTH, LiftedRidgeHeuristic
 from relplan.learn.model import load_model, save_model
 from relplan.learn.train import fit_model
 from relplan.plan.episode import run_episodes
@@ -69,6 +72,8 @@ FAMILIES = {
         "vans x sites x parcels",
     ),
 }
+# training episodes per instance, (exploring, greedy): delivery's instances are longer
+TRAIN_EPISODES = {"toolbox": (3, 6), "delivery": (2, 4)}
 
 
 def cpu_name() -> str:
@@ -123,11 +128,12 @@ def make_planner(task: GroundTask, heuristic, args: argparse.Namespace):
     """The planner of the comparison: without a heuristic, full random rollouts; with one,
     its values where the rollouts are cut (mc) or at the leaves and new nodes (thts)."""
     if args.planner == "thts":
+        prost = args.init == "heuristic"
         opts_t = THTSOptions(
             rollouts=args.rollouts,
             backup="maxuct",
-            depth=None if heuristic is None else 0,
-            init="none" if heuristic is None else "heuristic",
+            depth=None if heuristic is None else (0 if prost else args.depth),
+            init="heuristic" if heuristic is not None and prost else "none",
         )
         return THTSPlanner(task, opts_t, heuristic)
     depth = None if heuristic is None else args.depth
@@ -243,9 +249,14 @@ def table(result: dict) -> str:
 
 def setting(args: argparse.Namespace) -> str:
     if args.planner == "thts":
+        how = (
+            "its values at the leaves and in new nodes"
+            if args.init == "heuristic"
+            else f"leaves valued by {args.depth} random decisions, then its value"
+        )
         return (
             f"thts (MaxUCT), {args.rollouts} trials/decision; none: random rollouts at the "
-            "leaves; a heuristic: its values at the leaves and in new nodes"
+            f"leaves; a heuristic: {how}"
         )
     return (
         f"mc (max backup), {args.rollouts} rollouts/decision; none: full random rollouts; "
@@ -261,10 +272,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS, help="WL iterations")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--rollouts", type=int, default=None, help="default: 50 (mc), 100 (thts)")
-    p.add_argument("--depth", type=int, default=10)
+    p.add_argument("--depth", type=int, default=None, help=f"default: 10 (mc), {TREE_DEPTH} (thts)")
+    p.add_argument(
+        "--init",
+        choices=("none", "heuristic"),
+        default="none",
+        help="thts: heuristic = the heuristic at depth 0 and in new nodes (PROST's recipe)",
+    )
     p.add_argument("--train-rollouts", type=int, default=200)
-    p.add_argument("--train-greedy", type=int, default=6)
-    p.add_argument("--train-explore", type=int, default=3)
+    p.add_argument("--train-greedy", type=int, default=None, help="default: 6 toolbox, 4 delivery")
+    p.add_argument("--train-explore", type=int, default=None, help="default: 3 toolbox, 2 delivery")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--max-states", type=int, default=200_000)
     p.add_argument("--only", default=None, help="comma-separated test sizes (e.g. 5x5,6x6)")
@@ -273,6 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.rollouts is None:
         args.rollouts = 100 if args.planner == "thts" else 50
+    if args.depth is None:
+        args.depth = TREE_DEPTH if args.planner == "thts" else 10
+    explore, greedy = TRAIN_EPISODES[args.family]
+    args.train_explore = explore if args.train_explore is None else args.train_explore
+    args.train_greedy = greedy if args.train_greedy is None else args.train_greedy
     module, train_sizes, test_sizes, size_label = FAMILIES[args.family]
     if args.only:
         test_sizes = [s for s in test_sizes if label(s) in args.only.split(",")]
@@ -313,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
         "setting": setting(args),
         "iterations": args.iterations,
         "rollouts": args.rollouts,
-        "depth": args.depth if args.planner == "mc" else 0,
+        "depth": 0 if args.planner == "thts" and args.init == "heuristic" else args.depth,
+        "init": args.init if args.planner == "thts" else None,
         "episodes": args.episodes,
         "seed": args.seed,
         "cpu": cpu_name(),
@@ -340,6 +363,8 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     stem = f"transfer-{args.family}-{args.planner}"
+    if args.planner == "thts" and args.init == "heuristic":
+        stem += "-init"
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out / f"{stem}.md").write_text(table(result) + "\n")
     fig = args.figure or ROOT / "docs" / "figures" / stem

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -47,7 +48,7 @@ from bench_transfer import FAMILIES, cpu_name, label, task_of  # noqa: E402
 from relplan.ground.task import GroundTask  # noqa: E402
 from relplan.learn.dataset import StateRecord, read_dataset  # noqa: E402
 from relplan.learn.features import value_rows  # noqa: E402
-from relplan.learn.lifted import LiftedSpace  # noqa: E402
+from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace  # noqa: E402
 from relplan.learn.ridge import chi, fit_ridge, predict  # noqa: E402
 from relplan.learn.state_graph import TaskGraphs, parse_atom, parse_decision  # noqa: E402
 from relplan.plan.protocol import make_simulator_for, uniform_choice  # noqa: E402
@@ -160,11 +161,13 @@ def engine_states(task: GroundTask, n: int, steps: int, seed: int) -> BatchState
 
 
 def best_of(fn, repeat: int) -> float:
+    """The least CPU time (``time.process_time``: this process's threads, user + system)
+    of ``repeat`` calls: wall time is unreliable on the shared machine."""
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return min(times)
 
 
@@ -182,7 +185,7 @@ def fit_chi(Xtr, ytr, Xte, yte, seed: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--family", choices=sorted(FAMILIES), default="toolbox")
-    p.add_argument("--iterations", type=int, default=2)
+    p.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS)
     p.add_argument("--states", type=int, default=400, help="random walks for the speed batch")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None)
@@ -217,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         if hasattr(wlplan.__version__, "__version__")
         else str(wlplan.__version__),
         "iterations": args.iterations,
+        "load_at_start": os.getloadavg()[0],
         "train": f"{len(tr_keep)} states of {', '.join(label(s) for s in train_sizes[:-1])}",
         "test": f"{len(te_keep)} states of {held}",
     }
@@ -262,6 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     t_convert = best_of(lambda: [side.state(f) for f in facts], repeat)
     ds_w = side.dataset([(prob, states)])
     t_embed = best_of(lambda: fg.embed(ds_w), repeat)
+    result["load_after"] = os.getloadavg()[0]
     result["speed"] = {
         "states": n,
         "relplan WL (engine rows -> columns)": n / t_relplan,
@@ -278,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {name} | {c['columns']} | {c['lambda']:g} | {c['chi_train']:.3f} | "
             f"{c['chi_cv']:.3f} | {c['chi_test']:.3f} |"
         )
-    print(f"speed on {n} engine states of {held} (best of {repeat}):")
+    print(f"speed on {n} engine states of {held} (CPU time, best of {repeat}):")
     for k, v in result["speed"].items():
         if k != "states":
             print(f"  {k}: {v:.1f}x" if k.startswith("ratio") else f"  {k}: {v:,.0f} states/s")

@@ -224,13 +224,9 @@ def run(
                 f"note: {task.name} has random durations: the default planner is {s.describe()}",
                 markup=False,
             )
+    own_depth = depth is None
     if heuristic != "none" and depth is None and planner is not PlannerName.random:
         depth = DEFAULT_DEPTH[planner.value]
-        if not quiet:
-            err.print(
-                f"note: --heuristic {heuristic} without --depth: using --depth {depth}",
-                markup=False,
-            )
     if heuristic == "none" and (model is not None or data is not None) and not quiet:
         err.print("note: --model/--data are only used by a learned --heuristic", markup=False)
 
@@ -252,6 +248,19 @@ def run(
                     markup=False,
                 )
             h, heuristic, depth, init = None, "none", None, Init.none
+    if own_depth and depth is not None and h is not None:
+        how = f"--depth {depth}"
+        tree_depth = getattr(h, "tree_depth", None)
+        if planner is PlannerName.thts and tree_depth is not None:
+            # a learned value is read after random decisions in the tree too, not at the
+            # leaf itself nor as new nodes' initial values (relplan.learn.lifted_heuristic)
+            depth = tree_depth
+            how = f"--depth {depth}"
+            if own_init and init is not Init.none:
+                init = Init.none
+                how += " --init none (a learned value)"
+        if not quiet:
+            err.print(f"note: --heuristic {heuristic} without --depth: using {how}", markup=False)
     try:
         the_planner = _make_planner(
             task,

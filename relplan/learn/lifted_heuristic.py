@@ -37,11 +37,31 @@ from relplan.learn.state_graph import TaskGraphs
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest
 from relplan.sim.batch import BatchState
 
+# A tree search reads a learned value after this many random decisions (``thts --depth``),
+# as mc does, rather than at the new leaf itself or as its decisions' initial values.
+TREE_DEPTH = 5
+
 
 class LiftedRidgeHeuristic:
-    """A lifted ridge model evaluated on batches of engine states (kind "state")."""
+    """A lifted ridge model evaluated on batches of engine states (kind "state").
+
+    ``tree_depth``: how ``relplan run`` uses it in the tree search when no ``--depth`` is
+    given: leaves valued by :data:`TREE_DEPTH` random decisions plus ``V̂``, and (with the
+    default planner) no initialisation from ``V̂``. PROST's recipe, ``V̂`` at depth 0 and as
+    every new node's initial values, suits a relaxation, whose value moves by one step
+    cost per decision of progress; a learned ``V̂`` errs by more than that (χ_test 0.4-0.5
+    on a held-out instance) and, on instances bigger than its training ones, errs
+    *systematically*: on 6x6 toolboxes it values states in which five arms hold screws
+    (a dead end h_max cannot prove: the one free arm would have to hold two parts) above
+    the path that grasps a part first, whose value dips for three decisions before the
+    fix pays. The tree then walks into the trap and never sees the horizon that would
+    tell (thts, 100 trials, 10 episodes: 1/10 with depth 0 and initialisation, 0/10 with
+    depth 0 alone). A few random decisions before ``V̂`` reach past such dips (9/10 at
+    depth 5, 10/10 with last session's model; docs/heuristics.md, "The tree search").
+    """
 
     kind: Literal["state", "action"] = "state"
+    tree_depth: int = TREE_DEPTH
 
     def __init__(self, model: RidgeModel, task: GroundTask, name: str | None = None):
         if not model.lifted or not isinstance(model.space, LiftedSpace):

@@ -83,3 +83,47 @@ def test_a_lifted_model_refuses_another_domain(tmp_path: Path) -> None:
     assert "was trained on instances of domain 'toolbox_family'" in text
     assert "this task has no predicates free, " in text and "hasscrew" in text
     assert "--force" in text
+
+
+def test_a_learned_value_is_read_after_random_decisions_in_the_tree_search(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """`run --heuristic ridge-WL` without --depth: the tree search values its leaves by
+    TREE_DEPTH random decisions plus V̂, and the default planner drops its initialisation
+    from V̂ (PROST's recipe for h_add, which a learned value misleads: 1/10 against 9/10
+    on 6x6 toolboxes, docs/heuristics.md); a --depth or --init the user gives is kept."""
+    import relplan.cli.run as run_cli
+    from relplan.learn.lifted_heuristic import TREE_DEPTH
+
+    (small,) = write_family(tmp_path, (3, 3))
+    data, m = tmp_path / "d.jsonl", str(tmp_path / "m")
+    assert invoke("collect", small, "-o", str(data), "-n", "20", "-e", "1", "-q").exit_code == 0
+    assert invoke("fit", str(data), "--features", "WL", "-o", m).exit_code == 0
+    seen: list[dict] = []
+    make = run_cli._make_planner
+
+    def spy(task, name, **kw):
+        seen.append({"planner": name.value, "depth": kw["depth"], "init": kw["init"]})
+        return make(task, name, **kw)
+
+    monkeypatch.setattr(run_cli, "_make_planner", spy)
+    base = ("run", small, "--heuristic", "ridge-WL", "--model", m, "-n", "5", "-e", "1")
+    r = invoke(*base)  # the default planner
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "thts", "depth": TREE_DEPTH, "init": "none"}
+    assert f"using --depth {TREE_DEPTH} --init none (a learned value)" in r.output
+    r = invoke(*base, "--planner", "thts")
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "thts", "depth": TREE_DEPTH, "init": "none"}
+    r = invoke(*base, "--init", "heuristic")  # the user's --init stays
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "thts", "depth": TREE_DEPTH, "init": "heuristic"}
+    r = invoke(*base, "--depth", "0")  # and the user's --depth
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "thts", "depth": 0, "init": "heuristic"}
+    r = invoke(*base, "--planner", "mc")  # mc's own default depth for a heuristic
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "mc", "depth": 5, "init": "none"}
+    r = invoke("run", small, "--heuristic", "hadd", "-n", "5", "-e", "1")  # not learned
+    assert r.exit_code == 0, r.output
+    assert seen[-1] == {"planner": "thts", "depth": 0, "init": "heuristic"}
