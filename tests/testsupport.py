@@ -100,6 +100,17 @@ def near_optimal_steps(path: Path, episodes: int, z: float = 3.29) -> tuple[int,
     return least, mean + z * sd / math.sqrt(episodes)
 
 
+def default_planner(task: GroundTask):
+    """``relplan run``'s default planner for ``task`` (relplan.plan.defaults.DEFAULT)."""
+    from relplan.plan.defaults import DEFAULT, build_planner
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    h = None
+    if DEFAULT.heuristic != "none":
+        h = make_heuristic(DEFAULT.heuristic, HeuristicRequest(task=task, quiet=True))
+    return build_planner(task, DEFAULT, h)
+
+
 # -- small domains several test modules share ----------------------------------------------
 
 # The kit domain of docs/diagnostics.md: small and valid. The diagnostic and lint tests edit

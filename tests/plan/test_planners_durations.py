@@ -1,17 +1,18 @@
-"""The sampling planners on random durations: mc and uct plan with drawn lengths, uct's
-chance nodes stay bounded on continuous ones, thts refuses them with a clear error."""
+"""The sampling planners on random durations: mc, uct and thts plan with drawn lengths
+(thts's own tests: tests/plan/test_thts_durations.py), uct's chance nodes stay bounded on
+continuous ones."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from testsupport import DOMAINS, StrictRunner
+from testsupport import DOMAINS, default_planner
 
-from relplan.cli import app
 from relplan.ground import ground
 from relplan.lang import load_text
 from relplan.plan.episode import run_episode
 from relplan.plan.mc import MCOptions, MCPlanner
+from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.uct import UCTOptions, UCTPlanner, default_timer_grid
 
 COURIER = DOMAINS / "courier-deadline.rules"
@@ -24,15 +25,19 @@ def _courier(highway: str | None = None):
     return ground(load_text(text, "courier.rules").domain)
 
 
-@pytest.mark.parametrize("planner", ["mc", "uct"])
+@pytest.mark.parametrize("planner", ["mc", "uct", "thts", "default"])
 def test_planners_take_the_back_road(planner: str) -> None:
     """The exact optimum (94, tests/plan/test_exact_durations.py): the highway's mean is
     shorter but its spread misses the deadline; a planner that used the mean would drive it."""
     task = _courier()
     if planner == "mc":
         p = MCPlanner(task, MCOptions(rollouts=100, backup="mean"), engine="fast")
-    else:
+    elif planner == "uct":
         p = UCTPlanner(task, UCTOptions(rollouts=100), engine="fast")
+    elif planner == "thts":
+        p = THTSPlanner(task, THTSOptions(rollouts=100))
+    else:  # relplan run's default (thts, MaxUCT, h_add initialisation)
+        p = default_planner(task)
     returns = [run_episode(task, p, 0, e, engine="fast").return_ for e in range(5)]
     assert returns == [94.0] * 5
 
@@ -59,19 +64,3 @@ def test_uct_grid_bounds_the_children_of_a_continuous_chance_node() -> None:
 def test_uct_rejects_a_negative_grid() -> None:
     with pytest.raises(ValueError, match="timer_grid must not be negative"):
         UCTOptions(timer_grid=-1.0)
-
-
-def test_thts_refuses_random_durations_with_what_to_do() -> None:
-    from relplan.plan.thts import THTSPlanner
-
-    with pytest.raises(ValueError, match="--planner uct or --planner mc"):
-        THTSPlanner(_courier())
-
-
-def test_run_with_thts_on_random_durations_is_a_clear_cli_error() -> None:
-    result = StrictRunner().invoke(
-        app, ["run", str(COURIER), "--planner", "thts", "--episodes", "1"]
-    )
-    assert result.exit_code == 1
-    assert "thts does not draw random durations yet" in result.output
-    assert "--planner uct" in result.output

@@ -1,8 +1,10 @@
 """thts agrees with the Python uct under the same options (statistically, not draw for draw).
 
-Both planners run 40 episodes (episodes 0..39 of seed 0) on three small suite domains with
-the same options: N = 16 simulations per decision in waves of 4, UCB1 constant 1, leaves
-evaluated by a random rollout to the end of the episode, tree reuse, the mean backup, and
+Both planners run 40 episodes (episodes 0..39 of seed 0) on three small suite domains and
+the two with random durations (toolbox-durations: grasps of 1, 2 or 3 units;
+courier-deadline: a highway of 1 or 9 units, whose spread decides) with the same options:
+N = 16 simulations per decision in waves of 4, UCB1 constant 1, leaves evaluated by a
+random rollout to the end of the episode, tree reuse, the mean backup, and
 self-loops searched like any other child (``loops=False``: uct has no such rule). The
 success rates and the mean returns must agree within a 99.9 % confidence interval of their
 difference (normal approximation, |Δ| <= 3.29 · SE with SE from both samples; a difference
@@ -36,7 +38,16 @@ def _within(a: np.ndarray, b: np.ndarray) -> tuple[bool, float, float]:
     return abs(diff) <= Z * se + 1e-9, diff, Z * se
 
 
-@pytest.mark.parametrize("name", ["tireworld.rules", "sysadmin.rules", "crossing.rules"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "tireworld.rules",
+        "sysadmin.rules",
+        "crossing.rules",
+        "toolbox-durations.rules",
+        "courier-deadline.rules",
+    ],
+)
 def test_thts_agrees_with_uct(name: str) -> None:
     task = ground(load_file(DOMAINS / name).domain)
     thts = THTSPlanner(task, THTSOptions(rollouts=N, wave=WAVE, loops=False))

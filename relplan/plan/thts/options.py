@@ -27,6 +27,9 @@ class THTSOptions:
     solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)
     loops: bool = True  # a self-loop outcome is valued by its parent, not searched anew
     rollout_dead_ends: bool = True  # False: search the task without its dead-end conditions
+    # chance nodes key their children by timers rounded up to this grid (0: exact timers;
+    # None: relplan.plan.uct.default_timer_grid, exact unless durations are continuous)
+    timer_grid: float | None = None
 
     def __post_init__(self) -> None:
         if self.rollouts < 1:
@@ -49,3 +52,5 @@ class THTSOptions:
             raise ValueError(f"init_visits must be at least 1 (got {self.init_visits})")
         if self.wave is not None and self.wave < 1:
             raise ValueError(f"wave must be at least 1 (got {self.wave})")
+        if self.timer_grid is not None and not self.timer_grid >= 0:
+            raise ValueError(f"timer_grid must not be negative (got {self.timer_grid})")

@@ -24,6 +24,7 @@ from relplan.plan.thts.options import THTSOptions
 from relplan.plan.thts.select import MAXUCT, MC
 from relplan.plan.thts.step import DEAD_END, STUCK, SUCCESS, TRUNCATED
 from relplan.plan.thts.tree import Tree, add_root, compact, find_reached, grow, make_tree
+from relplan.plan.uct import default_timer_grid
 from relplan.sim import reference as R
 from relplan.sim import step as ST
 from relplan.sim.batch import BatchState, Simulator
@@ -47,15 +48,6 @@ class THTSPlanner:
     ):
         self.task = task
         self.options = opts = options or THTSOptions()
-        if task.random_durations:
-            # the compiled step draws them, but the tree keys a chance node's children on
-            # the exact resulting state: every sampled length would be a child of its own
-            # (uct keys them on a timer grid)
-            raise ValueError(
-                "thts does not draw random durations yet: its tree would keep every sampled "
-                f"activity length of `{task.name}` as an outcome of its own; plan with "
-                "--planner uct or --planner mc, which draw them"
-            )
         if engine not in ("auto", "numba"):
             raise ValueError(
                 f"thts runs its own compiled search on the engine's tables: engine {engine!r} "
@@ -89,6 +81,10 @@ class THTSPlanner:
         self.par[S.P_LOOPS] = 1.0 if opts.loops else 0.0
         self.par[S.P_INIT_SAMPLES] = opts.init_samples
         self.par[S.P_INIT_ENDS] = 1.0 if opts.init_ends else 0.0
+        # chance nodes key continuous draws on a timer grid (relplan.plan.thts.tree)
+        grid = default_timer_grid(task) if opts.timer_grid is None else opts.timer_grid
+        self.grid = float(grid or 0.0)
+        self.par[S.P_GRID] = self.grid
         if opts.wave is not None:
             self.wave = opts.wave
         elif self.heuristic is not None:
@@ -147,15 +143,21 @@ class THTSPlanner:
         words, timers = words[0], timers[0]
         steps = int(row.steps[0])
         if self.options.reuse and self.root >= 0:
-            node = int(find_reached(self.tree, self.root, words, timers, steps))
+            node = int(find_reached(self.tree, self.root, words, timers, steps, self.grid))
             # a node labelled solved before it was ever expanded (a dead end the relaxation
             # proved) has no decisions to recommend: the episode goes on, so start afresh
             if node >= 0 and not (self.tree.solved[node] and self.tree.cn0[node] < 0):
                 self.tree, self.root = compact(self.tree, node)
+                # on a timer grid the node stands for a cell: its statistics are kept, its
+                # state becomes the one reached (the trials start from it)
+                self.tree.timers[self.root] = timers
+                self.tree.time[self.root] = float(row.time[0])
                 return
         self.tree = self._empty_tree()
         self.root = int(
-            add_root(self.tree, words, timers, float(row.time[0]), steps, int(row.last[0]))
+            add_root(
+                self.tree, words, timers, float(row.time[0]), steps, int(row.last[0]), self.grid
+            )
         )
 
     def _search(self, rng: np.random.Generator, n: int, limit: float | None) -> int:

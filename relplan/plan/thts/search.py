@@ -32,7 +32,7 @@ from relplan.plan.thts.compiled_h import relaxed_value
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
-from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, same_state, state_hash
+from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, key_hash, same_key
 from relplan.sim.jit import njit
 from relplan.sim.step import applicable_list, stream_key
 
@@ -50,8 +50,9 @@ FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
     P_LOOPS,
     P_INIT_SAMPLES,
     P_INIT_ENDS,
-) = range(10)
-N_PAR = 10
+    P_GRID,
+) = range(11)
+N_PAR = 11
 
 
 class Wave(NamedTuple):
@@ -142,7 +143,14 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
     backup = int(par[P_BACKUP])
     iv = int(par[P_INIT_VISITS])
     loops = par[P_LOOPS] > 0
+    grid = par[P_GRID]
+    # the trial's own state, carried down the path: with a timer grid (continuous
+    # durations) a child stands for a cell of states and the trial goes on from the one it
+    # drew, as uct's simulations do; with exact keys it is the child's state
     rw, rt = wv.row_w[0], wv.row_t[0]
+    copy_into(rw, tree.words[root])
+    copy_into(rt, tree.timers[root])
+    now = tree.time[root]
     node = root
     length = 0
     wv.use_node[i] = True
@@ -167,20 +175,22 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
         j = ucb1(tree, node, par[P_EXPLORATION], backup, backup == MAXUCT, key, t)
         tree.c_virtual[j] += 1
         a = tree.c_action[j]
-        copy_into(rw, tree.words[node])
-        copy_into(rt, tree.timers[node])
         r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)
         if flag < 0:
             return CHAINING
+        now += dur
         if tree.c_det[j] < 0:
             tree.c_det[j] = 0 if rnd else 1
-        h = state_hash(rw, rt)
-        child = find_child(tree, j, h, rw, rt)
+        h = key_hash(rw, rt, grid)
+        child = find_child(tree, j, h, rw, rt, grid)
         wv.path_dn[i, length] = node
         wv.path_cn[i, length] = j
         length += 1
         if child >= 0:
             tree.count[child] += 1
+            # the mean reward of the cell's transitions (with exact keys r is the child's
+            # own reward: this adds 0.0)
+            tree.reward[child] += (r - tree.reward[child]) / tree.count[child]
             if tree.loop[child]:  # back where it was: valued by the parent, not searched
                 wv.use_node[i] = False
                 wv.val[i] = loop_value(tree, node, backup)
@@ -189,7 +199,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
             node = child
             continue
         steps = tree.steps[node] + 1
-        child = add_node(tree, rw, rt, tree.time[node] + dur, steps, a, flag, h)
+        child = add_node(tree, rw, rt, now, steps, a, flag, h)
         tree.reward[child] = r
         tree.count[child] = 1
         tree.sibling[child] = tree.c_child[j]
@@ -198,7 +208,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
         node = child
         if flag != RUNNING:
             break
-        if loops and h == tree.hash[parent] and same_state(tree, parent, rw, rt):
+        if loops and h == tree.hash[parent] and same_key(tree, parent, rw, rt, grid):
             tree.loop[node] = True
             wv.use_node[i] = False
             wv.val[i] = loop_value(tree, parent, backup)
@@ -233,7 +243,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
                 wv,
                 rw,
                 rt,
-                tree.time[node] + elapsed,
+                now + elapsed,
                 steps + taken,
                 a if last < 0 else last,
                 KIND_LEAF,

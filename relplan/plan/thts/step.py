@@ -43,22 +43,37 @@ def step_node(st, words, timers, steps, d, key, sc):  # pragma: no cover - compi
 
     Returns (reward, flag, duration, random): the decision's reward, the end flag of the
     resulting state (RUNNING, SUCCESS, DEAD_END, TRUNCATED, or CHAINING), the time it
-    took, and whether any random choice decided the outcome (a stochastic decision, or a
-    world rule with several outcomes that fired)."""
+    took, and whether any random choice decided the outcome (a stochastic decision, a
+    world rule with several outcomes that fired, or a random-length activity started by
+    either: its drawn length is part of the resulting state)."""
     for r in range(sc.last_round.size):
         sc.last_round[r] = -1
     rew, duration, status = S.step(st, words, timers, d, key, steps + 1, sc)
     if status == S.CHAINING:
         return 0.0, CHAINING, duration, False
     random = False
-    if not (st.has_wait and d == 0) and st.dec_thr.shape[1] > 0:
+    decision = not (st.has_wait and d == 0)
+    if decision and st.dec_thr.shape[1] > 0:
         random = np.isfinite(st.dec_thr[d, 0])
+    if not random and decision and st.has_random:
+        # one outcome (dec_thr's first threshold is +inf): its effect row is dec_eff0[d]
+        random = starts_random(st, st.dec_eff0[d])
     if not random:
         for r in range(st.n_world):
-            if sc.last_round[r] >= 0 and st.world_random[r]:
-                random = True
-                break
+            if sc.last_round[r] >= 0:
+                if st.world_random[r] or (st.has_random and starts_random(st, st.world_eff0[r])):
+                    random = True
+                    break
     return rew, status, duration, random
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def starts_random(st, e):  # pragma: no cover - compiled
+    """Effect row ``e`` starts an activity whose length is drawn (a distribution)."""
+    for j in range(st.st_ptr[e], st.st_ptr[e + 1]):
+        if st.st_dist[j] >= 0:
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True, inline="always")

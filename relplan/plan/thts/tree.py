@@ -12,7 +12,11 @@ value estimate ``c_q``, the heuristic's initial value with its weight in virtual
 not yet known, 0 stochastic, 1 deterministic) and its solved label. Its children are the
 decision nodes of the **resulting states** seen so far, a linked list through
 ``sibling``, keyed by a hash of words and timers (compared in full on a hash match);
-each child records the transition's reward and how often it was sampled (``count``).
+each child records the transition's reward (the mean over its samples) and how often it
+was sampled (``count``). With a **timer grid** (``grid > 0``, tasks with continuous
+durations, as :func:`relplan.plan.uct.state_key`) the key takes each timer rounded up to
+the grid, so the states of one cell share a child (its state is the first one sampled)
+and a chance node has a bounded number of children however many lengths are drawn.
 A child whose state is its parent's own (an idle WAIT, an outcome that changes nothing)
 is a **self-loop** (``loop``): with self-loops on, the search never expands it and values
 it by its parent (see :mod:`.backup`).
@@ -201,6 +205,23 @@ def state_hash(words, timers):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
+def key_hash(words, timers, grid):  # pragma: no cover - compiled
+    """The hash a state is keyed by: :func:`state_hash`, or with ``grid > 0`` FNV-1a over
+    the words and the grid cells (timer / grid, rounded up) of the running timers."""
+    if grid <= 0.0:
+        return state_hash(words, timers)
+    h = np.uint64(14695981039346656037)
+    prime = np.uint64(1099511628211)
+    for w in range(words.size):
+        h = (h ^ words[w]) * prime
+    for s in range(timers.size):
+        if timers[s] != 0.0:
+            h = (h ^ np.uint64(s + 1)) * prime
+            h = (h ^ np.uint64(np.int64(np.ceil(timers[s] / grid)))) * prime
+    return h
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def same_state(tree, node, words, timers):  # pragma: no cover - compiled
     for w in range(words.size):
         if tree.words[node, w] != words[w]:
@@ -212,11 +233,27 @@ def same_state(tree, node, words, timers):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
-def find_child(tree, cn, h, words, timers):  # pragma: no cover - compiled
-    """The child of chance node ``cn`` holding the state ``words``/``timers``, or -1."""
+def same_key(tree, node, words, timers, grid):  # pragma: no cover - compiled
+    """Node ``node``'s state and ``words``/``timers`` have the same key (:func:`key_hash`):
+    the same state, or with ``grid > 0`` the same facts and timer cells."""
+    if grid <= 0.0:
+        return same_state(tree, node, words, timers)
+    for w in range(words.size):
+        if tree.words[node, w] != words[w]:
+            return False
+    for s in range(timers.size):
+        if np.ceil(tree.timers[node, s] / grid) != np.ceil(timers[s] / grid):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def find_child(tree, cn, h, words, timers, grid):  # pragma: no cover - compiled
+    """The child of chance node ``cn`` keyed as the state ``words``/``timers`` (hash ``h``
+    from :func:`key_hash`), or -1."""
     ch = tree.c_child[cn]
     while ch >= 0:
-        if tree.hash[ch] == h and same_state(tree, ch, words, timers):
+        if tree.hash[ch] == h and same_key(tree, ch, words, timers, grid):
             return ch
         ch = tree.sibling[ch]
     return -1
@@ -271,13 +308,19 @@ def add_chance_nodes(tree, node, idx, k):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False)
-def hash_of(words, timers):  # pragma: no cover - compiled
-    """:func:`state_hash`, callable from Python on small arguments (cheap to compile)."""
-    return state_hash(words, timers)
+def hash_of(words, timers, grid):  # pragma: no cover - compiled
+    """:func:`key_hash`, callable from Python on small arguments (cheap to compile)."""
+    return key_hash(words, timers, grid)
 
 
 def add_root(
-    tree: Tree, words: np.ndarray, timers: np.ndarray, time: float, steps: int, last: int
+    tree: Tree,
+    words: np.ndarray,
+    timers: np.ndarray,
+    time: float,
+    steps: int,
+    last: int,
+    grid: float = 0.0,
 ) -> int:
     """A new root for the state ``words``/``timers`` (not done): a node as
     :func:`add_node` leaves it, set from Python (a compiled function taking the whole
@@ -289,16 +332,19 @@ def add_root(
     tree.words[i], tree.timers[i] = words, timers
     tree.time[i], tree.steps[i], tree.last[i] = time, steps, last
     tree.flag[i] = RUNNING
-    tree.hash[i] = hash_of(words, timers)
+    tree.hash[i] = hash_of(words, timers, grid)
     return i
 
 
-def find_reached(tree: Tree, root: int, words: np.ndarray, timers: np.ndarray, steps: int) -> int:
-    """The root's grandchild holding the state the episode reached, or -1."""
+def find_reached(
+    tree: Tree, root: int, words: np.ndarray, timers: np.ndarray, steps: int, grid: float = 0.0
+) -> int:
+    """The root's grandchild keyed as the state the episode reached (the same state, or
+    with ``grid > 0`` the same cell), or -1."""
     c0 = int(tree.cn0[root])
     if c0 < 0:
         return -1
-    h = hash_of(words, timers)
+    h = hash_of(words, timers, grid)
     for j in range(c0, c0 + int(tree.ncn[root])):
         ch = int(tree.c_child[j])
         while ch >= 0:
@@ -306,8 +352,14 @@ def find_reached(tree: Tree, root: int, words: np.ndarray, timers: np.ndarray, s
                 tree.hash[ch] == h
                 and tree.steps[ch] == steps
                 and np.array_equal(tree.words[ch], words)
-                and np.array_equal(tree.timers[ch], timers)
+                and _same_cells(tree.timers[ch], timers, grid)
             ):
                 return ch
             ch = int(tree.sibling[ch])
     return -1
+
+
+def _same_cells(a: np.ndarray, b: np.ndarray, grid: float) -> bool:
+    if grid <= 0:
+        return bool(np.array_equal(a, b))
+    return bool(np.array_equal(np.ceil(a / grid), np.ceil(b / grid)))
