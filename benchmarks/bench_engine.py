@@ -57,6 +57,17 @@ TARGET_STEPS = 1_000_000
 TARGET_RATIO = 50.0
 
 
+def rates(steps: int, wall: float, cpu: float) -> dict[str, float]:
+    """Decisions per wall second and per CPU second of a timed run."""
+    return {
+        "steps": steps,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "steps_per_s": steps / wall,
+        "steps_per_cpu_s": steps / max(cpu, 1e-9),
+    }
+
+
 def rollouts(sim: Simulator, batch: int, min_steps: int, seed: int = 0) -> dict[str, float]:
     """Whole random episodes in batches of ``batch`` until ``min_steps`` decision steps."""
     rng = np.random.default_rng(seed)
@@ -68,14 +79,7 @@ def rollouts(sim: Simulator, batch: int, min_steps: int, seed: int = 0) -> dict[
             live = int((~bs.done).sum())
             sim.step(bs, random_decisions(sim.applicable(bs), rng), rng)
             steps += live
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return {
-        "steps": steps,
-        "wall_s": wall,
-        "cpu_s": cpu,
-        "steps_per_s": steps / wall,
-        "steps_per_cpu_s": steps / max(cpu, 1e-9),
-    }
+    return rates(steps, time.perf_counter() - wall, time.process_time() - cpu)
 
 
 def compiled(engine: FastEngine, min_steps: int, parallel: bool) -> dict[str, float]:
@@ -86,14 +90,7 @@ def compiled(engine: FastEngine, min_steps: int, parallel: bool) -> dict[str, fl
     while steps < min_steps:
         steps += int(random_episodes(engine, stream_keys(base, 4096), parallel).decisions.sum())
         base += 1
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return {
-        "steps": steps,
-        "wall_s": wall,
-        "cpu_s": cpu,
-        "steps_per_s": steps / wall,
-        "steps_per_cpu_s": steps / max(cpu, 1e-9),
-    }
+    return rates(steps, time.perf_counter() - wall, time.process_time() - cpu)
 
 
 def direct_reference(task: GroundTask, min_steps: int, seed: int = 0) -> dict[str, float]:
@@ -111,14 +108,7 @@ def direct_reference(task: GroundTask, min_steps: int, seed: int = 0) -> dict[st
             result = R.step(task, state, app[int(rng.random() * len(app))], draws)
             state, done = result.state, result.done
             steps += 1
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    return {
-        "steps": steps,
-        "wall_s": wall,
-        "cpu_s": cpu,
-        "steps_per_s": steps / wall,
-        "steps_per_cpu_s": steps / max(cpu, 1e-9),
-    }
+    return rates(steps, time.perf_counter() - wall, time.process_time() - cpu)
 
 
 def peak_memory(sim: Simulator, batch: int) -> float:
