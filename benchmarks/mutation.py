@@ -1,4 +1,4 @@
-"""Mutation testing of the core modules with mutmut (pip install mutmut): does each test
+"""Mutation testing of the core modules with mutmut (pip install -e '.[mutation]'): does each test
 directory catch small bugs planted in the code it guards?
 
     python benchmarks/mutation.py                 # every target, one after the other
