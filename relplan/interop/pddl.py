@@ -628,8 +628,13 @@ class _Exporter:
         init: list[str] = []
         for lit in self.d.start:
             if lit.duration is not None:
+                # PDDL 2.1 has no action under way at time 0 (PDDL 2.2's timed initial
+                # literals could say when it ends, but the export is 2.1)
                 raise ExportError(
-                    f"the start state runs the activity {lit}", "PDDL 2.1 cannot start in an action"
+                    f"the start state runs the activity {lit}: in PDDL 2.1 an activity is a "
+                    "durative action, and none can be under way at time 0",
+                    "start the activity with a decision rule instead of in `start`, or export "
+                    "a variant of the domain without it",
                 )
             init.append(self.atom(lit, {}))
         start = {(lit.predicate, lit.args) for lit in self.d.start}

@@ -61,6 +61,18 @@ def test_inexpressible_domain_exits_1_and_writes_nothing(tmp_path: Path) -> None
     assert not out.exists()
 
 
+def test_an_activity_running_at_the_start_is_refused_by_name(tmp_path: Path) -> None:
+    """courier-deadline's deadline runs from the start state: not its random highway (which
+    would export at its expected length) but that is what PDDL 2.1 cannot say."""
+    out = tmp_path / "courier"
+    courier = ROOT / "domains" / "courier-deadline.rules"
+    result = runner.invoke(app, ["export-pddl", str(courier), "-o", str(out)])
+    assert result.exit_code == 1
+    assert "the start state runs the activity (deadline)=6.0" in result.output
+    assert "hint: start the activity with a decision rule" in result.output
+    assert not out.exists()
+
+
 def test_bad_input_is_reported_without_traceback(tmp_path: Path) -> None:
     bad = tmp_path / "bad.rules"
     bad.write_text("domain d\npredicates { (p) }\ngoal { (q) }\n")
