@@ -59,3 +59,47 @@ def test_emacs_eglot_shows_the_diagnostic(tmp_path: Path) -> None:
     assert len(lines) == 1, out.read_text()
     assert lines[0].startswith(where + "\t")
     assert "`free` takes 1 argument(s), (free X X) has 2" in lines[0]
+
+
+@pytest.mark.skipif(not _has_eglot(), reason="Emacs with eglot is not installed")
+def test_emacs_highlights_the_random_duration_families(tmp_path: Path) -> None:
+    """relplan-rules-mode gives every family of relplan.lang.durations.FAMILIES, after a
+    literal's `=`, the builtin face, and the `p` of `p=[...]` the keyword face."""
+    from relplan.lang.durations import FAMILIES
+
+    f = tmp_path / "d.rules"
+    f.write_text(
+        "".join(f"  {{ (act{i} X)={fam.example} }}\n" for i, fam in enumerate(FAMILIES.values()))
+    )
+    script = tmp_path / "faces.el"
+    script.write_text(
+        """(find-file (car (last command-line-args)))
+(font-lock-ensure)
+(dolist (name (split-string (getenv "RELPLAN_FAMILIES")))
+  (goto-char (point-min))
+  (re-search-forward (concat "=" name "("))
+  (princ (format "%s %s\\n" name (get-text-property (1+ (match-beginning 0)) 'face))))
+(goto-char (point-min))
+(re-search-forward "p=\\\\[")
+(princ (format "p %s\\n" (get-text-property (match-beginning 0) 'face)))
+(kill-emacs 0)
+"""
+    )
+    assert EMACS is not None
+    proc = subprocess.run(
+        [EMACS, "--batch", "-l", str(ROOT / "editors" / "emacs" / "relplan.el")]
+        + ["-l", str(script), str(f)],
+        env={**os.environ, "HOME": str(tmp_path), "RELPLAN_FAMILIES": " ".join(FAMILIES)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    faces = dict(line.split() for line in proc.stdout.splitlines() if line.strip())
+    assert faces == {
+        **{name: "font-lock-builtin-face" for name in FAMILIES},
+        "p": "font-lock-keyword-face",
+    }, (
+        proc.stdout,
+        proc.stderr,
+    )

@@ -52,3 +52,52 @@ def test_neovim_shows_the_diagnostic_and_answers_hover(tmp_path: Path) -> None:
     assert seen["definition"]["uri"] == f.resolve().as_uri()
     decl = bad.index("(hasscrew agent)") + 1
     assert seen["definition"]["range"]["start"]["line"] == bad.count("\n", 0, decl)
+
+
+@pytest.mark.skipif(NVIM is None, reason="Neovim is not installed")
+def test_neovim_highlights_the_random_duration_families(tmp_path: Path) -> None:
+    """relplan.lua's syntax gives every family of relplan.lang.durations.FAMILIES, after a
+    literal's `=`, the group rulesFamily, and the `p` of `p=[...]` rulesProbabilities."""
+    from relplan.lang.durations import FAMILIES
+
+    f = tmp_path / "d.rules"
+    lines = [f"  {{ (act{i} X)={fam.example} }}\n" for i, fam in enumerate(FAMILIES.values())]
+    f.write_text("".join(lines))
+    out = tmp_path / "groups.json"
+    script = tmp_path / "groups.lua"
+    script.write_text(
+        """vim.wait(1000, function() return vim.fn.synID(1, 1, 1) ~= -1 and
+  vim.fn.execute("syntax list"):find("rulesFamily") ~= nil end, 50)
+local out = {}
+local function at(pat, offset)
+  vim.fn.cursor(1, 1)
+  local l = vim.fn.search(pat, "c")
+  return vim.fn.synIDattr(vim.fn.synID(l, vim.fn.col(".") + offset, 1), "name")
+end
+for _, name in ipairs(vim.fn.json_decode(vim.env.RELPLAN_FAMILIES)) do
+  out[name] = at("=" .. name .. "(", 1)
+end
+out.p = at("p=\\\\[", 0)
+local f = io.open(vim.env.RELPLAN_NVIM_OUT, "w")
+f:write(vim.fn.json_encode(out))
+f:close()
+vim.cmd("qa!")
+"""
+    )
+    assert NVIM is not None
+    proc = subprocess.run(
+        [NVIM, "--headless", "-u", str(ROOT / "editors" / "nvim" / "relplan.lua")]
+        + ["--cmd", "lua vim.g.relplan_cmd = {'true'}", str(f), "-c", f"luafile {script}"],
+        env={
+            **os.environ,
+            "RELPLAN_NVIM_OUT": str(out),
+            "RELPLAN_FAMILIES": json.dumps(list(FAMILIES)),
+        },
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert out.exists(), (proc.stdout, proc.stderr)
+    groups = json.loads(out.read_text())
+    assert groups == {**{name: "rulesFamily" for name in FAMILIES}, "p": "rulesProbabilities"}

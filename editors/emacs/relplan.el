@@ -14,6 +14,10 @@
                     "reward") 'symbols) . font-lock-keyword-face)
     ("(\\(?:Terminate[ \t]+\\)?\\([A-Za-z_][A-Za-z0-9_-]*\\)" 1 font-lock-function-name-face)
     (,(regexp-opt '("Terminate" "ANY" "WAIT") 'symbols) . font-lock-builtin-face)
+    ;; a random duration after a literal's `=': the family (relplan.lang.durations.FAMILIES)
+    (,(concat "=[ \t]*\\(" (regexp-opt '("discrete" "uniform" "exponential")) "\\)[ \t]*(")
+     1 font-lock-builtin-face)
+    ("\\_<\\(p\\)[ \t]*=[ \t]*\\[" 1 font-lock-keyword-face)
     (":[ \t]*\\([A-Za-z_][A-Za-z0-9_-]*\\)" 1 font-lock-type-face)))
 
 (define-derived-mode relplan-rules-mode prog-mode "Rules"

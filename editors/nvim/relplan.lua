@@ -10,6 +10,28 @@ vim.api.nvim_create_autocmd({ "BufRead", "BufNewFile" }, {
   command = "setfiletype rules",
 })
 
+-- Highlighting (the server sends diagnostics, not tokens): sections and rule kinds,
+-- Terminate / ANY / WAIT, numbers, comments, and a random duration's family after a
+-- literal's `=` (relplan.lang.durations.FAMILIES) with its `p=[...]`.
+local function syntax()
+  vim.cmd([[
+    syntax clear
+    syntax keyword rulesKeyword DecisionRule Rule deadend domain problem include types objects
+    syntax keyword rulesKeyword predicates activities options rewards start goal reward
+    syntax keyword rulesBuiltin Terminate ANY WAIT
+    syntax match rulesNumber /\v<\d+(\.\d*)?([eE][+-]?\d+)?>|\.\d+/
+    syntax match rulesFamily /\v\=\s*\zs(discrete|uniform|exponential)\ze\s*\(/
+    syntax match rulesProbabilities /\v<p\ze\s*\=\s*\[/
+    syntax match rulesComment /#.*$/
+    highlight default link rulesKeyword Keyword
+    highlight default link rulesBuiltin Special
+    highlight default link rulesNumber Number
+    highlight default link rulesFamily Function
+    highlight default link rulesProbabilities Keyword
+    highlight default link rulesComment Comment
+  ]])
+end
+
 local function start(bufnr)
   local config = {
     name = "relplan",
@@ -25,6 +47,17 @@ local function start(bufnr)
     end
   end
 end
+
+-- After the Syntax event: its own handler clears the buffer's syntax and looks for a
+-- syntax/rules.vim, which this single-file set-up does not have. In a group of its own:
+-- `:syntax on` (run after init files) removes the ungrouped Syntax autocommands.
+vim.api.nvim_create_autocmd("Syntax", {
+  group = vim.api.nvim_create_augroup("relplan_syntax", { clear = true }),
+  pattern = "rules",
+  callback = function()
+    vim.schedule(syntax)
+  end,
+})
 
 vim.api.nvim_create_autocmd("FileType", {
   pattern = "rules",
