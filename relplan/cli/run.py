@@ -13,7 +13,7 @@ import typer
 from relplan.cli.app import app, err, fail, out
 from relplan.cli.common import TIES_HELP, Format, Ties, ground_or_exit
 from relplan.ground.task import GroundTask
-from relplan.plan.defaults import DEFAULT, default_for
+from relplan.plan.defaults import DEFAULT
 from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
 from relplan.plan.protocol import Decision, Planner, make_simulator_for
@@ -163,7 +163,6 @@ def run(
     """Run EPISODES episodes of a planner; print success rate, steps, dead ends, return and time."""
     default = planner is None
     own_heuristic = heuristic is None
-    own_backup, own_init = backup is None, init is None
     if default:
         # relplan's default planner: its options, under any the user gave
         s = DEFAULT
@@ -205,25 +204,6 @@ def run(
             "give the path `relplan fit -o` wrote: MODEL, MODEL.json or MODEL.npz",
         )
     task = ground_or_exit(file)
-    if default and default_for(task) is not DEFAULT:
-        # random durations: thts refuses them, so the default is uct (defaults.py says why)
-        s = default_for(task)
-        if time_limit is not None:
-            raise fail(
-                f"--time-limit is a thts option, and thts does not plan with the random "
-                f"durations of {task.name}",
-                "the default planner here is uct: give its budget with --rollouts",
-            )
-        planner = PlannerName(s.planner)
-        if own_backup:
-            backup = None
-        if own_init:
-            init = Init.none
-        if not quiet:
-            err.print(
-                f"note: {task.name} has random durations: the default planner is {s.describe()}",
-                markup=False,
-            )
     if heuristic != "none" and depth is None and planner is not PlannerName.random:
         depth = DEFAULT_DEPTH[planner.value]
         if not quiet:

@@ -130,14 +130,3 @@ def build_planner(
 DEFAULT = PlannerSetting(
     "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=100
 )
-
-# thts keys a chance node's children on the exact resulting state and so refuses a task
-# with random durations (every sampled length would be a child of its own); for such a
-# task the default is uct, which keys them on a timer grid, with the same heuristic leaves
-# and budget (uct backs up the mean and has no heuristic initialisation).
-DEFAULT_RANDOM_DURATIONS = PlannerSetting("uct", heuristic="hadd", depth=0, rollouts=100)
-
-
-def default_for(task: GroundTask) -> PlannerSetting:
-    """The default planner setting of ``relplan run`` for ``task``."""
-    return DEFAULT_RANDOM_DURATIONS if task.random_durations else DEFAULT

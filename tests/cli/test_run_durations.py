@@ -1,38 +1,36 @@
-"""`relplan run FILE` with no planner options on a task with random durations: thts refuses
-those, so the default falls back to uct (relplan.plan.defaults.default_for) and says so."""
+"""`relplan run FILE` with no planner options on a task with random durations: the same
+default as every other task (thts, relplan.plan.defaults.DEFAULT), no note, and
+`--time-limit` works there as on any thts run."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-from testsupport import StrictRunner, domain_task
+from testsupport import DOMAINS, StrictRunner
 
 from relplan.cli import app
-from relplan.plan.defaults import DEFAULT, DEFAULT_RANDOM_DURATIONS, default_for
 
-ROOT = Path(__file__).resolve().parents[2]
-TOOLBOX_DURATIONS = ROOT / "domains" / "toolbox-durations.rules"
 runner = StrictRunner()
 
 
-def test_the_default_planner_of_a_random_duration_task_is_uct() -> None:
-    assert default_for(domain_task(TOOLBOX_DURATIONS)) is DEFAULT_RANDOM_DURATIONS
-    assert default_for(domain_task(ROOT / "domains" / "toolbox.rules")) is DEFAULT
-
-
-def test_run_with_defaults_plans_a_random_duration_task() -> None:
-    args = ["run", str(TOOLBOX_DURATIONS), "--episodes", "1", "--seed", "0", "--format", "json"]
+def _run(name: str, *extra: str) -> tuple[dict, str]:
+    args = ["run", str(DOMAINS / name), "--seed", "0", "--format", "json", *extra]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert "has random durations: the default planner is uct" in result.stderr
-    report = json.loads(result.stdout)
-    assert report["planner"] == "uct" and report["default_planner"] is True
-    assert report["backup"] is None and report["heuristic"] == "hadd"
+    return json.loads(result.stdout), result.stderr
 
 
-def test_time_limit_with_the_random_duration_default_is_a_clear_error() -> None:
-    args = ["run", str(TOOLBOX_DURATIONS), "--episodes", "1", "--time-limit", "0.05"]
-    result = runner.invoke(app, args)
-    assert result.exit_code == 1
-    assert result.stderr.splitlines()[0].startswith("error: --time-limit is a thts option")
+def test_run_with_defaults_plans_a_random_duration_task_with_thts() -> None:
+    report, stderr = _run("toolbox-durations.rules", "--episodes", "1")
+    assert report["planner"] == "thts" and report["default_planner"] is True
+    assert report["backup"] == "maxuct" and report["heuristic"] == "hadd"
+    assert "random durations" not in stderr  # no fallback, nothing to say
+    assert report["success_rate"] == 1.0
+
+
+def test_time_limit_works_on_a_random_duration_task() -> None:
+    """courier-deadline's optimum takes the back road (return 94, 2 decisions); 50 ms of
+    search per decision find it (the highway is worth about 56)."""
+    report, _ = _run("courier-deadline.rules", "--episodes", "2", "--time-limit", "0.05")
+    assert report["planner"] == "thts" and report["time_limit"] == 0.05
+    assert [e["return"] for e in report["episodes"]] == [94.0, 94.0]
