@@ -37,6 +37,7 @@ import json
 import os
 import platform
 import subprocess
+import textwrap
 import time
 from pathlib import Path
 
@@ -212,8 +213,11 @@ def figure(result: dict, path: Path) -> None:
     a1.set_ylim(-0.05, 1.05)
     a1.legend(fontsize=8)
     loads = [r["load_after"] for row in result["test"] for r in row["runs"].values()]
+    head = textwrap.fill(
+        f"{result['family']}: {result['setting']}, {result['episodes']} episodes", 120
+    )
     fig.suptitle(
-        f"{result['family']}: {result['setting']}, {result['episodes']} episodes\n"
+        f"{head}\n"
         f"{result['cpu']}, {os.cpu_count()} cores shared, load average "
         f"{min(loads):.0f}-{max(loads):.0f} (the same machine's other jobs)",
         fontsize=9,
@@ -287,7 +291,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", default=None, help="comma-separated test sizes (e.g. 5x5,6x6)")
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "results-data" / "transfer")
     p.add_argument("--figure", type=Path, default=None)
+    p.add_argument(
+        "--replot", action="store_true", help="redraw the figure from the run's JSON in --out"
+    )
     args = p.parse_args(argv)
+    if args.replot:
+        stem = f"transfer-{args.family}-{args.planner}" + (
+            "-init" if args.planner == "thts" and args.init == "heuristic" else ""
+        )
+        result = json.loads((args.out / f"{stem}.json").read_text())
+        figure(result, args.figure or ROOT / "docs" / "figures" / stem)
+        return 0
     if args.rollouts is None:
         args.rollouts = 100 if args.planner == "thts" else 50
     if args.depth is None:

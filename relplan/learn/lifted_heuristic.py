@@ -56,8 +56,10 @@ class LiftedRidgeHeuristic:
     the path that grasps a part first, whose value dips for three decisions before the
     fix pays. The tree then walks into the trap and never sees the horizon that would
     tell (thts, 100 trials, 10 episodes: 1/10 with depth 0 and initialisation, 0/10 with
-    depth 0 alone). A few random decisions before ``V̂`` reach past such dips (9/10 at
-    depth 5, 10/10 with last session's model; docs/heuristics.md, "The tree search").
+    depth 0 alone on last session's model). A few random decisions before ``V̂`` reach past
+    such dips (9/10 at depth 5; over 50 episodes 47/50 on 6x6 and 50/50 on 5x5, and on
+    12-parcel deliveries 5/50 against 0/50 without a heuristic; docs/heuristics.md,
+    "The tree search").
     """
 
     kind: Literal["state", "action"] = "state"
