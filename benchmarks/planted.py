@@ -1,4 +1,4 @@
-"""Plant each of issue 11's named bugs (and issue 15's), one at a time, in a temporary copy
+"""Plant each of issue 11's named bugs (and those of 13 and 15), one at a time, in a temporary copy
 of this checkout and report which tests fail (docs/testing.md records the result):
 
     python benchmarks/planted.py            # every bug
@@ -158,6 +158,31 @@ BUGS = {
             "S.step(st, words, timers, d, key, steps + 1, sc)",
             "S.step(st, words, timers, d, key, steps, sc)",
             ("tests/plan/test_thts.py",),
+        ),
+        # issue 15 in the tree search: random durations
+        Bug(
+            "thts-random-length",
+            "the tree search's step does not count a random-length start as a chance outcome",
+            "relplan/plan/thts/step.py",
+            "        random = starts_random(st, st.dec_eff0[d])",
+            "        random = False",
+            ("tests/plan/test_thts_durations.py", "tests/plan/test_planners_durations.py"),
+        ),
+        Bug(
+            "thts-grid-key",
+            "the tree search keys continuous draws on exact timers whatever the grid",
+            "relplan/plan/thts/tree.py",
+            "    if grid <= 0.0:\n        return state_hash(words, timers)",
+            "    if True:\n        return state_hash(words, timers)",
+            ("tests/plan/test_thts_durations.py",),
+        ),
+        Bug(
+            "thts-grid-root",
+            "the kept root of a grid cell keeps the cell's first state, not the one reached",
+            "relplan/plan/thts/planner.py",
+            "                self.tree.timers[self.root] = timers\n",
+            "",
+            ("tests/plan/test_thts_durations.py",),
         ),
     )
 }
