@@ -13,7 +13,7 @@ import typer
 from relplan.cli.app import app, err, fail, out
 from relplan.cli.common import TIES_HELP, Format, Ties, ground_or_exit
 from relplan.ground.task import GroundTask
-from relplan.plan.defaults import DEFAULT, default_for
+from relplan.plan.defaults import DEFAULT
 from relplan.plan.episode import EpisodeResult, RunSummary, StepRecord, run_episode
 from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
 from relplan.plan.protocol import Decision, Planner, make_simulator_for
@@ -170,8 +170,7 @@ def run(
 ) -> None:
     """Run EPISODES episodes of a planner; print success rate, steps, dead ends, return and time."""
     default = planner is None
-    own_heuristic = heuristic is None
-    own_backup, own_init = backup is None, init is None
+    own_heuristic, own_init = heuristic is None, init is None
     if default:
         # relplan's default planner: its options, under any the user gave
         s = DEFAULT
@@ -216,33 +215,9 @@ def run(
             "give the path `relplan fit -o` wrote: MODEL, MODEL.json or MODEL.npz",
         )
     task = ground_or_exit(file)
-    if default and default_for(task) is not DEFAULT:
-        # random durations: thts refuses them, so the default is uct (defaults.py says why)
-        s = default_for(task)
-        if time_limit is not None:
-            raise fail(
-                f"--time-limit is a thts option, and thts does not plan with the random "
-                f"durations of {task.name}",
-                "the default planner here is uct: give its budget with --rollouts",
-            )
-        planner = PlannerName(s.planner)
-        if own_backup:
-            backup = None
-        if own_init:
-            init = Init.none
-        risk = False
-        if not quiet:
-            err.print(
-                f"note: {task.name} has random durations: the default planner is {s.describe()}",
-                markup=False,
-            )
+    own_depth = depth is None
     if heuristic != "none" and depth is None and planner is not PlannerName.random:
         depth = DEFAULT_DEPTH[planner.value]
-        if not quiet:
-            err.print(
-                f"note: --heuristic {heuristic} without --depth: using --depth {depth}",
-                markup=False,
-            )
     if heuristic == "none" and (model is not None or data is not None) and not quiet:
         err.print("note: --model/--data are only used by a learned --heuristic", markup=False)
 
@@ -264,6 +239,19 @@ def run(
                     markup=False,
                 )
             h, heuristic, depth, init = None, "none", None, Init.none
+    if own_depth and depth is not None and h is not None:
+        how = f"--depth {depth}"
+        tree_depth = getattr(h, "tree_depth", None)
+        if planner is PlannerName.thts and tree_depth is not None:
+            # a learned value is read after random decisions in the tree too, not at the
+            # leaf itself nor as new nodes' initial values (relplan.learn.lifted_heuristic)
+            depth = tree_depth
+            how = f"--depth {depth}"
+            if own_init and init is not Init.none:
+                init = Init.none
+                how += " --init none (a learned value)"
+        if not quiet:
+            err.print(f"note: --heuristic {heuristic} without --depth: using {how}", markup=False)
     try:
         the_planner = _make_planner(
             task,
