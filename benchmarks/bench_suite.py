@@ -13,7 +13,8 @@ states) also the optimal success probability within the horizon (P*) and success
 A cell stops early when its episodes have used ``--cell-seconds`` of planning time (the
 episodes it ran are reported; the table says how many).
 
-Planner settings (``--planners``), all at N = 100 simulations per decision:
+Planner settings (``--planners``), all at N = 100 simulations per decision but the default
+(its own budget, :data:`relplan.plan.defaults.DEFAULT`):
 
 - ``mc``: the thesis's flat Monte-Carlo (max backup, random first actions); with a
   heuristic, rollouts truncated after 5 decisions (``relplan run --heuristic H``);

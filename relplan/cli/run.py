@@ -273,6 +273,8 @@ def run(
             wave=wave,
             engine=engine.value,
         )
+        # the risk is valued only with a relaxation heuristic and activities to end
+        risk = bool(getattr(the_planner, "values_risk", False))
         sim = make_simulator_for(task, engine.value)
         if time_limit is not None:
             from relplan.plan.thts import THTSPlanner

@@ -200,6 +200,24 @@ def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
     assert chance_value(tree, root, j, 1.0, MAXUCT) == pytest.approx(tree.c_q[j])
 
 
-def test_the_risk_is_off_unless_asked():
-    _, planner = _planner(RISKY, "risky.rules")
-    assert not planner.rx.risk.on[0]
+def test_the_risk_is_off_unless_asked_and_needs_a_relaxation_heuristic():
+    task, planner = _planner(RISKY, "risky.rules")
+    assert not planner.values_risk
+    _, asked = _planner(RISKY, "risky.rules", risk=True)
+    assert asked.values_risk
+    # a Python heuristic's values are taken as they are: nothing to weigh
+    opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct", risk=True)
+    assert not THTSPlanner(task, opts, _Values(planner_h(task))).values_risk
+
+
+class _Values:
+    """A relaxation heuristic behind the plain protocol (not compiled into the search)."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.kind = inner, "values", "state"
+
+    def state_values(self, bs, applicable):
+        return self.inner.state_values(bs, applicable)
+
+    def action_values(self, bs, applicable):
+        raise NotImplementedError

@@ -67,6 +67,9 @@ class THTSPlanner:
         # leaves or initialisation
         rx = relaxed_for(heuristic, st, opts.risk)
         self.rx = rx if rx is not None else no_relaxed()
+        # the risk of running activities is valued (a relaxation heuristic, activities with
+        # rules at their ends); a Python heuristic's values are taken as they are
+        self.values_risk = bool(self.rx.risk.on[0])
         wanted = opts.depth is not None or opts.init == "heuristic"
         self.heuristic = heuristic if (rx is None and wanted) else None
         self.gamma = float(task.options.discount)
