@@ -55,7 +55,7 @@ def about() -> dict[str, Any]:
     import numpy as np
 
     from relplan import __version__
-    from relplan.learn.cache import cache_root
+    from relplan.cachedir import cache_root
 
     found = engine()
     cache, compiled = numba_cache() if found["numba"] else (None, 0)

@@ -1,8 +1,9 @@
 """Text -> :class:`RulesFile`: the Lark LALR parser and the one transformer into the AST.
 
-The parser is built once per process (construction is the slow part) from the grammar
-shipped inside the package. Lark's exceptions never escape: they become diagnostics in
-plain words (what was expected, what was found) inside a :class:`RulesError`.
+The parser is built from the grammar shipped inside the package once per grammar and
+installation (construction is the slow part; :mod:`relplan.lang.parser_cache` keeps it).
+Lark's exceptions never escape: they become diagnostics in plain words (what was expected,
+what was found) inside a :class:`RulesError`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 
 from relplan.lang import ast as A
 from relplan.lang.diagnostics import Diagnostic, RulesError, error
+from relplan.lang.parser_cache import cached_parser
 
 MAX_SOURCE_BYTES = 16 * 1024 * 1024
 
@@ -51,15 +53,18 @@ def grammar_text() -> str:
         return repo.read_text("utf-8")
 
 
+PARSER_OPTIONS = {
+    "parser": "lalr",
+    "lexer": "contextual",
+    "propagate_positions": True,
+    "maybe_placeholders": True,
+}
+
+
 @functools.lru_cache(maxsize=1)
 def parser() -> Lark:
-    return Lark(
-        grammar_text(),
-        parser="lalr",
-        lexer="contextual",
-        propagate_positions=True,
-        maybe_placeholders=True,
-    )
+    """The parser, built once per grammar and installation (see :mod:`.parser_cache`)."""
+    return cached_parser(grammar_text(), PARSER_OPTIONS)
 
 
 def _span(meta_or_token: object, file: str) -> A.Span:

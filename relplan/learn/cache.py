@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from relplan.cachedir import cache_root
 from relplan.ground.task import GroundTask
 from relplan.learn.collect import CollectStats, collect
 from relplan.learn.dataset import SCHEMA_VERSION, Dataset, DatasetWriter, read_dataset
@@ -92,16 +92,6 @@ class Recipe:
 
 
 DEFAULT_RECIPE = Recipe()
-
-
-def cache_root() -> Path:
-    env = os.environ.get("RELPLAN_CACHE")
-    if env:
-        return Path(env).expanduser()
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    if xdg:
-        return Path(xdg).expanduser() / "relplan"
-    return Path.home() / ".cache" / "relplan"
 
 
 def cache_dir(task: GroundTask) -> Path:
