@@ -433,31 +433,31 @@ def evaluate_in(
 @njit(cache=True, nogil=True)
 def h_max_one(t: RelaxedTables, facts, timers) -> float:  # pragma: no cover - compiled
     """h_max of one state (admissible; inf proves the goal unreachable)."""
-    return evaluate_in(t, new_scratch(t), facts, timers, H_MAX)
+    return evaluate_in(t, new_scratch(t), facts, timers, np.int64(H_MAX))
 
 
 @njit(cache=True, nogil=True)
 def h_add_one(t: RelaxedTables, facts, timers) -> float:  # pragma: no cover - compiled
     """h_add of one state (inf: the goal is unreachable)."""
-    return evaluate_in(t, new_scratch(t), facts, timers, H_ADD)
+    return evaluate_in(t, new_scratch(t), facts, timers, np.int64(H_ADD))
 
 
 @njit(cache=True, nogil=True)
 def h_ff_one(t: RelaxedTables, facts, timers) -> float:  # pragma: no cover - compiled
     """The cost of h_FF's relaxed plan from one state (inf: the goal is unreachable)."""
-    return evaluate_in(t, new_scratch(t), facts, timers, H_FF)
+    return evaluate_in(t, new_scratch(t), facts, timers, np.int64(H_FF))
 
 
 @njit(cache=True, nogil=True)
 def goal_count_one(t: RelaxedTables, facts, timers) -> float:  # pragma: no cover - compiled
     """Goal literals that do not hold in one state."""
-    return evaluate_in(t, new_scratch(t), facts, timers, GOAL_COUNT)
+    return evaluate_in(t, new_scratch(t), facts, timers, np.int64(GOAL_COUNT))
 
 
 @njit(cache=True, nogil=True)
 def dead_end_one(t: RelaxedTables, facts, timers) -> bool:  # pragma: no cover - compiled
     """Whether h_max(s) = inf: not even the relaxation reaches the goal from the state."""
-    return np.isinf(evaluate_in(t, new_scratch(t), facts, timers, H_MAX))
+    return np.isinf(evaluate_in(t, new_scratch(t), facts, timers, np.int64(H_MAX)))
 
 
 @njit(cache=True, nogil=True)

@@ -502,7 +502,9 @@ def _decision_lengths(st, timers, d, u, key, t):  # pragma: no cover - compiled
         k = st.st_dist[j]
         if k >= 0:
             s = st.st_slot[j]
-            timers[s] = _length(st, k, key, t, 0, st.timer_fact[s])
+            # np.int64, not the literal 0: each literal argument types (and compiles) a
+            # version of its own of a called function
+            timers[s] = _length(st, k, key, t, np.int64(0), st.timer_fact[s])
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
@@ -655,7 +657,8 @@ def _start(st, words, timers, key, sc):  # pragma: no cover - compiled
     for s in range(st.n_timers):
         timers[s] = st.init_timers[s]
         if st.has_random and st.init_dist[s] >= 0:
-            timers[s] = _length(st, st.init_dist[s], key, 0, 0, st.timer_fact[s])
+            zero = np.int64(0)  # t and phase 0, not literals (see _decision_lengths)
+            timers[s] = _length(st, st.init_dist[s], key, zero, zero, st.timer_fact[s])
     return _chain(st, words, timers, key, 0, sc)
 
 

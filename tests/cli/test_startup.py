@@ -69,6 +69,19 @@ def test_validate_imports_the_language_only() -> None:
     assert report == {"code": 0, "modules": ["pydantic", "relplan.lang"]}
 
 
+def test_simulate_imports_the_engine_only() -> None:
+    """`relplan simulate` pays for the language, the grounder and the engine, not for the
+    planners, the learning package or matplotlib (numba imports scipy itself: its BLAS
+    check; the numpy engine's sparse products use scipy too)."""
+    report = _imported_after(
+        ["simulate", str(DOMAINS / "toolbox-horizon.rules"), "-n", "2", "--engine", "fast"]
+    )
+    assert report == {
+        "code": 0,
+        "modules": ["numba", "scipy", "relplan.sim", "pydantic", "relplan.lang"],
+    }
+
+
 def test_every_listed_command_loads_and_has_its_module() -> None:
     group = typer.main.get_command(app)
     assert list(group.commands) == list(COMMANDS)

@@ -91,7 +91,7 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
     if np.isfinite(h) and rx.separate_dead[0]:
         # as RelaxedHeuristic._costs: the dead ends come from h_max with not-facts, which
         # sees the dead ends only a negative precondition makes (the estimate may ignore them)
-        if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, H_MAX)):
+        if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, np.int64(H_MAX))):
             h = np.inf
     h_time = 0.0
     if rx.timed[0] and np.isfinite(h):

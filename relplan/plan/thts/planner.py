@@ -89,6 +89,9 @@ class THTSPlanner:
         self.par[S.P_LOOPS] = 1.0 if opts.loops else 0.0
         self.par[S.P_INIT_SAMPLES] = opts.init_samples
         self.par[S.P_INIT_ENDS] = 1.0 if opts.init_ends else 0.0
+        # with heuristic initialisation no leaf is rolled out: None tells numba so, and the
+        # default planner's first run does not compile the rollout (search.descend)
+        self.roll = None if opts.init == "heuristic" else np.int64(0)
         if opts.wave is not None:
             self.wave = opts.wave
         elif self.heuristic is not None:
@@ -187,36 +190,15 @@ class THTSPlanner:
         """Up to ``want`` trials (fewer if the root gets solved); grows the pools as needed."""
         d = self.st.n_decisions
         done = 0
-        _notice_compile("tree search", S.run_trials, S.descend_wave)
+        _notice_compile("tree search", S.search)
         while done < want and not self.tree.solved[self.root]:
             size = self.tree.size
             self.tree = grow(self.tree, int(size[0]) + 2, int(size[1]) + 2 * d + 1)
             if self.heuristic is None:
-                k, status = S.run_trials(
-                    self.tree,
-                    self.st,
-                    self.root,
-                    want - done,
-                    self.wave,
-                    self.wv,
-                    self.par,
-                    base,
-                    self.scratch,
-                    self.rx,
-                )
+                k, status = self._compiled(want - done, base, self.wv.no_values, S.RUN)
             else:
-                k, status = S.descend_wave(
-                    self.tree,
-                    self.st,
-                    self.root,
-                    min(self.wave, want - done),
-                    self.wv,
-                    self.par,
-                    base,
-                    self.scratch,
-                    self.rx,
-                )
-                S.finish_wave(self.tree, self.st, k, self.wv, self._values(), self.par)
+                k, status = self._compiled(want - done, base, self.wv.no_values, S.DESCEND)
+                self._compiled(int(k), base, self._values(), S.FINISH)
             done += int(k)
             if status == S.CHAINING:
                 self._chaining_error()
@@ -224,6 +206,24 @@ class THTSPlanner:
                 size = self.tree.size
                 self.tree = grow(self.tree, 2 * int(size[0]) + 2, 2 * int(size[1]) + 2 * d + 1)
         return done
+
+    def _compiled(self, n: int, base: np.uint64, values: np.ndarray, mode: int) -> tuple[int, int]:
+        """One call of the compiled :func:`.search.search` on this planner's tree."""
+        return S.search(
+            self.tree,
+            self.st,
+            self.root,
+            n,
+            self.wave,
+            self.wv,
+            np.ascontiguousarray(values, dtype=np.float64),  # one type: one compiled version
+            self.par,
+            base,
+            self.scratch,
+            self.rx,
+            self.roll,
+            mode,
+        )
 
     def _values(self) -> np.ndarray:
         """The heuristic's values of the states the wave queued."""

@@ -126,9 +126,11 @@ def make_wave(st, width: int, entries: int, samples: int = 1) -> Wave:
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
-def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
+def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
     """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued), on
-    stream key ``wv.trial`` of the family ``base``."""
+    stream key ``wv.trial`` of the family ``base``. ``roll`` is None when the search
+    initialises new nodes from the heuristic and so never rolls out (numba then leaves the
+    rollout out of the compiled code), else any integer."""
     D = st.n_decisions
     init = int(par[P_INIT]) == INIT_HEURISTIC
     if tree.size[0] + 1 > tree.n.size or tree.size[1] + 2 * D > tree.c_n.size:
@@ -220,6 +222,8 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
             if status != OK:
                 return status
             break
+        if roll is None:  # not reached: None comes with init (pruned when numba types it)
+            break
         g, disc, rflag, taken, elapsed, last = rollout(st, rw, rt, steps, depth, key, sc, wv.idx)
         if rflag < 0:
             return CHAINING
@@ -247,13 +251,13 @@ def descend(tree, st, root, i, wv, par, base, sc, rx):  # pragma: no cover
     return OK
 
 
-@njit(cache=True, nogil=True, _nrt=False)
-def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def descend_wave(tree, st, root, w, wv, par, base, sc, rx, roll):  # pragma: no cover
     """Up to ``w`` trials down to their leaves; returns (trials descended, status)."""
     wv.n_e[0] = 0
     wv.n_pend[0] = 0
     for i in range(w):
-        status = descend(tree, st, root, i, wv, par, base, sc, rx)
+        status = descend(tree, st, root, i, wv, par, base, sc, rx, roll)
         if status != OK:
             return i, status
         if tree.solved[root]:
@@ -261,7 +265,7 @@ def descend_wave(tree, st, root, w, wv, par, base, sc, rx):  # pragma: no cover
     return w, OK
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
     """Fill in the heuristic's ``values`` for the queued entries, then back up ``k`` trials."""
     gamma = st.gamma
@@ -295,24 +299,39 @@ def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
         )
 
 
-# Compile structure (measured, docs/planners.md "Compile time"): a compiled function's
-# cost to compile grows with its arguments (the tree, the task, the wave and the relaxation
-# are ~180 arrays), so there are few of them: descend is inlined into descend_wave, which
-# run_trials and the waves of a Python heuristic share with finish_wave (inlining those two
-# into run_trials as well compiled descend twice: relplan.plan.thts.warmup() took 90.9 s
-# of CPU against 44.3 s). The step, the rollout, init_node and backup_trial are calls:
-# compiled once and shared.
+RUN = 0  # search()'s modes: the whole budget with no heuristic to wait for,
+DESCEND = 1  # one wave down to its leaves (a Python heuristic then values the queue),
+FINISH = 2  # that wave's backups once the values are in
+
+
+# Compile structure (measured, docs/planners.md "Compile time"): every compiled function a
+# Python caller enters is a module of its own into which numba links, re-optimises and
+# generates machine code for everything it calls, and a function's cost grows with its
+# arguments (the tree, the task, the wave and the relaxation are ~180 arrays). So the search
+# has one entry point: descend (inlined into descend_wave) and finish_wave are inlined into
+# search() once each, and the mode picks the default path's whole budget or a Python
+# heuristic's half-waves. The step, the rollout, init_node and backup_trial are calls:
+# compiled once and shared. (With run_trials, descend_wave and finish_wave as three
+# entry points, a first default run compiled 83.2 s of CPU; see docs/planners.md.)
 @njit(cache=True, nogil=True, _nrt=False)
-def run_trials(tree, st, root, n, w, wv, par, base, sc, rx):  # pragma: no cover
-    """``n`` trials in waves of ``w`` with no heuristic to wait for (``V̂ = 0`` at the end of
-    truncated rollouts). Returns (trials done, status); stops early once the root is solved."""
-    values = wv.no_values  # nothing is queued without a heuristic
+def search(tree, st, root, n, w, wv, values, par, base, sc, rx, roll, mode):  # pragma: no cover
+    """RUN: ``n`` trials in waves of ``w`` (``V̂ = 0`` at the end of truncated rollouts:
+    nothing is queued without a heuristic); stops early once the root is solved. DESCEND:
+    one wave of ``min(w, n)`` trials down to their leaves. FINISH: fill in the heuristic's
+    ``values`` for the queued entries and back up the ``n`` trials of the wave just
+    descended. ``roll``: None with heuristic initialisation (no rollout leaves; the
+    rollout is then not compiled, as a first default run need not wait for it), else an
+    integer. Returns (trials done, status)."""
     done = 0
-    while done < n and not tree.solved[root]:
-        m = min(w, n - done)
-        k, status = descend_wave(tree, st, root, m, wv, par, base, sc, rx)
-        finish_wave(tree, st, k, wv, values, par)
+    k = n
+    status = OK
+    while mode != RUN or (done < n and not tree.solved[root]):
+        if mode != FINISH:
+            m = min(w, n - done)
+            k, status = descend_wave(tree, st, root, m, wv, par, base, sc, rx, roll)
+        if mode != DESCEND:
+            finish_wave(tree, st, k, wv, values, par)
         done += k
-        if status != OK:
-            return done, status
-    return done, OK
+        if mode != RUN or status != OK:
+            break
+    return done, status

@@ -47,7 +47,9 @@ def step_node(st, words, timers, steps, d, key, sc):  # pragma: no cover - compi
     world rule with several outcomes that fired)."""
     for r in range(sc.last_round.size):
         sc.last_round[r] = -1
-    rew, duration, status = S.step(st, words, timers, d, key, steps + 1, sc)
+    # np.int64(d): a caller's literal (WAIT is decision 0) would type a second version of
+    # the step, which compiled for 8 s
+    rew, duration, status = S.step(st, words, timers, np.int64(d), key, steps + 1, sc)
     if status == S.CHAINING:
         return 0.0, CHAINING, duration, False
     random = False
