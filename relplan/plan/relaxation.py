@@ -236,7 +236,10 @@ def _pop_into(hk, hv, n):  # pragma: no cover - compiled
     return n
 
 
-@njit(cache=True, nogil=True)
+# The per-state functions allocate nothing, so they run without numba's reference counting
+# (_nrt=False): no increments and decrements on the tables' arrays, and less code for each
+# compiled caller to re-optimise (a first default `relplan run` 75 -> 71 s of CPU).
+@njit(cache=True, nogil=True, _nrt=False)
 def set_state(t: RelaxedTables, s: Scratch, facts, timers) -> None:  # pragma: no cover
     """Which extended facts hold in the state (``s.true0``)."""
     true0, neg_src, run_src = s.true0, t.neg_src, t.run_src
@@ -261,7 +264,7 @@ def _op_cost(op_cost, op_timer, w_time, timers, o):  # pragma: no cover - compil
     return c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def explore(t: RelaxedTables, s: Scratch, timers, additive: bool) -> float:  # pragma: no cover
     """Generalised Dijkstra from the state in ``s.true0``: h_add (``additive``) or h_max of
     the goal; fills ``s.dist``, ``s.sup`` and ``s.order`` for the facts settled."""
@@ -369,7 +372,7 @@ def explore(t: RelaxedTables, s: Scratch, timers, additive: bool) -> float:  # p
     return h
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def extract_plan(t: RelaxedTables, s: Scratch, timers) -> float:  # pragma: no cover
     """h_FF after an additive :func:`explore`: mark the relaxed plan's operators
     (``s.mark_o``) backwards from the goal through the best supporters; returns their cost."""
@@ -402,7 +405,7 @@ def extract_plan(t: RelaxedTables, s: Scratch, timers) -> float:  # pragma: no c
     return h
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def goal_count_in(t: RelaxedTables, s: Scratch) -> float:  # pragma: no cover - compiled
     """Goal literals that do not hold (inf if the goal can never hold)."""
     if not t.goal_ok:
@@ -414,7 +417,7 @@ def goal_count_in(t: RelaxedTables, s: Scratch) -> float:  # pragma: no cover - 
     return float(k)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def evaluate_in(
     t: RelaxedTables, s: Scratch, facts, timers, kind: int
 ) -> float:  # pragma: no cover - compiled
@@ -422,10 +425,11 @@ def evaluate_in(
     set_state(t, s, facts, timers)
     if kind == GOAL_COUNT:
         return goal_count_in(t, s)
-    if kind == H_MAX:
-        return explore(t, s, timers, False)
-    h = explore(t, s, timers, True)
-    if kind == H_ADD or not np.isfinite(h):
+    # one call with a run-time flag, not explore(..., True) and explore(..., False): a
+    # literal argument compiles a version of explore of its own, and every compiled caller
+    # would re-optimise both
+    h = explore(t, s, timers, kind != H_MAX)
+    if kind == H_MAX or kind == H_ADD or not np.isfinite(h):
         return h
     return extract_plan(t, s, timers)
 

@@ -33,6 +33,8 @@ from relplan.plan.relaxation import (
     KIND_CODES,
     RelaxedTables,
     compile_relaxed,
+    evaluate_in,
+    new_scratch,
     njit,
     relaxed_values,
 )
@@ -64,7 +66,7 @@ def value_params(task: GroundTask) -> ValueParams:
     )
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def _geometric(gamma: float, n: float) -> float:  # pragma: no cover - compiled
     """1 + γ + ... + γ^(n-1)."""
     if gamma == 1.0:
@@ -72,7 +74,7 @@ def _geometric(gamma: float, n: float) -> float:  # pragma: no cover - compiled
     return (1.0 - gamma**n) / (1.0 - gamma)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def value_of(vp: ValueParams, h: float, h_time: float, steps: int) -> float:  # pragma: no cover
     """The future discounted return of a state ``steps`` decisions into the episode whose
     cost-to-go is ``h`` decisions and ``h_time`` time units (see the module docstring)."""
@@ -229,13 +231,11 @@ def check_applies(task: GroundTask, name: str, heuristic: RelaxedHeuristic) -> N
     for f, dur in task.init_timers:
         timers[f] = dur
     t = heuristic.dead_tables  # negative preconditions compiled: the sharpest test
-    h = relaxed_values(t, start[None], timers[None], H_MAX)[0]
+    # one state through evaluate_in, the version the compiled search calls too (a batch
+    # through relaxed_values would compile a loop of its own on a first run)
+    s = new_scratch(t)
+    h = evaluate_in(t, s, start, timers, np.int64(H_MAX))
     if np.isinf(h):
-        from relplan.plan.relaxation import explore, new_scratch, set_state
-
-        s = new_scratch(t)
-        set_state(t, s, start, timers)
-        explore(t, s, timers, False)
         names = heuristic.determinisation.fact_names
         missing = [names[g] for g in t.goal if np.isinf(s.dist[g])]
         raise HeuristicError(

@@ -45,12 +45,15 @@ from relplan.sim.step import HAVE_NUMBA, StepTask, njit
 from relplan.sim.streams import SLOT_POLICY
 
 try:
-    from numba import get_num_threads, prange
+    from numba import get_num_threads, prange, set_num_threads
 except ImportError:  # without numba: plain loops
     prange = range
 
     def get_num_threads() -> int:
         return 1
+
+    def set_num_threads(n: int) -> None:
+        pass
 
 
 log = logging.getLogger("relplan")
@@ -164,10 +167,24 @@ def _episodes_impl(st, keys, words, timers):  # pragma: no cover
     return ret, code, taken, times
 
 
-_rollouts_serial = njit(cache=True, nogil=True)(_rollouts_impl)
-_rollouts_parallel = njit(cache=True, nogil=True, parallel=True)(_rollouts_impl)
-_episodes_serial = njit(cache=True, nogil=True)(_episodes_impl)
-_episodes_parallel = njit(cache=True, nogil=True, parallel=True)(_episodes_impl)
+# One compiled version of each loop, the parallel one: a batch not worth the threads runs
+# it on one (numba.set_num_threads(1) around the call, as fast as a serial version within
+# the noise at 1 to 1,000 rows), so a user who runs both small and large batches compiles
+# each loop once, not twice.
+_rollouts = njit(cache=True, nogil=True, parallel=True)(_rollouts_impl)
+_episodes = njit(cache=True, nogil=True, parallel=True)(_episodes_impl)
+
+
+def _call(fn, parallel: bool, *args):
+    """``fn(*args)`` on all threads, or on one when not ``parallel``."""
+    threads = get_num_threads() if HAVE_NUMBA else 1
+    if parallel or threads == 1:
+        return fn(*args)
+    set_num_threads(1)
+    try:
+        return fn(*args)
+    finally:
+        set_num_threads(threads)
 
 
 @njit(cache=True, nogil=True)
@@ -285,14 +302,18 @@ class RolloutKernel:
         saved = (words.copy(), tim.copy())
         left = st.horizon - int(steps.min()) if steps.size else 0
         per_row = max(1, left if limit < 0 else min(limit, left))
-        fn = (
-            _rollouts_parallel
-            if use_parallel(live.size, per_row, self.parallel)
-            else _rollouts_serial
-        )
-        _notice_compile("rollout kernel", fn)
-        ret, disc, code, taken, last, end_disc = fn(
-            st, words, tim, steps, times, keys[live], first_arr[live], limit
+        _notice_compile("rollout kernel", _rollouts)
+        ret, disc, code, taken, last, end_disc = _call(
+            _rollouts,
+            use_parallel(live.size, per_row, self.parallel),
+            st,
+            words,
+            tim,
+            steps,
+            times,
+            keys[live],
+            first_arr[live],
+            limit,
         )
         failed = np.flatnonzero(code == S.CHAINING)
         if failed.size:
@@ -343,9 +364,9 @@ def random_episodes(
     st = task_for(engine)
     keys = np.ascontiguousarray(keys, dtype=np.uint64)
     words, tim = S.initial(st, keys.size)
-    fn = _episodes_parallel if use_parallel(keys.size, st.horizon, parallel) else _episodes_serial
-    _notice_compile("rollout kernel", fn)
-    ret, code, taken, times = fn(st, keys, words, tim)
+    _notice_compile("rollout kernel", _episodes)
+    parallel = use_parallel(keys.size, st.horizon, parallel)
+    ret, code, taken, times = _call(_episodes, parallel, st, keys, words, tim)
     failed = np.flatnonzero(code == S.CHAINING)
     if failed.size:
         w, t = S.initial(st, 1)

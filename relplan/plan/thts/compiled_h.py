@@ -81,7 +81,7 @@ def no_relaxed() -> Relaxed:
     return Relaxed(tables, sc, tables, sc, tables, sc, no, params, np.array([-1]), no.copy())
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
