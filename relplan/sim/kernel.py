@@ -69,13 +69,14 @@ _RECENT_ROUNDS = 8
 # time at 16-128 short rows), outweighs the split (benchmarks/bench_threads.py).
 PARALLEL_MIN_WORK = 2000
 # What the notice says a part's first compile into an empty cache costs, in CPU seconds
-# (wall time is longer on a loaded machine): the rollout kernel (its loops and the step
-# API), and the first planning run of the default planner (the tree search with the step,
-# the rollout and the relaxation heuristics it calls), measured with a fresh
-# NUMBA_CACHE_DIR on the 2-core machine of docs/planners.md.
-# 2026-12-21, AMD EPYC, 2 cores: kernel 52.9 s; a first `relplan run` of the default
-# planner (thts + h_add: step, rollout, relaxation, search) 105.9 s in all.
-COMPILE_SECONDS = {"rollout kernel": 55, "tree search": 105}
+# (user + sys; wall time is longer on a loaded machine): the rollout kernel (the loop a
+# first `relplan simulate` or mc run needs, with the step it inlines), and the first
+# planning run of the default planner (the tree search with the step and the relaxation
+# heuristics it calls), measured with /usr/bin/time and a fresh NUMBA_CACHE_DIR on the
+# 2-core machine of docs/planners.md ("Compile time, second pass").
+# 2026-12-21, AMD EPYC, 2 cores, load 5-7: a first `relplan simulate` 28.6 s, a first
+# `relplan run --planner mc` 22.5 s; a first `relplan run` of the default planner 83.1 s.
+COMPILE_SECONDS = {"rollout kernel": 30, "tree search": 85}
 
 
 @njit(cache=True, nogil=True, _nrt=False)
