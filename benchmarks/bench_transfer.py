@@ -16,7 +16,7 @@ For one instance family it
    (``--planner mc``, the default) with full random rollouts against rollouts truncated
    after ``--depth`` decisions and valued by the heuristic; or ``thts`` (``--planner
    thts``: MaxUCT backups, as the default planner) with full random rollouts at the
-   leaves against leaves valued by ``--depth`` random decisions (default 5) plus the
+   leaves against leaves valued by ``--depth`` random decisions (default 10) plus the
    heuristic's value (``relplan run --heuristic ridge-WL``'s recipe), or, with ``--init
    heuristic``, the heuristic's values at the leaves and in new nodes' initialisation
    (the default planner's recipe for h_add, which a learned value misleads), and

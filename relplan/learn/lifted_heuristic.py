@@ -39,7 +39,7 @@ from relplan.sim.batch import BatchState
 
 # A tree search reads a learned value after this many random decisions (``thts --depth``),
 # as mc does, rather than at the new leaf itself or as its decisions' initial values.
-TREE_DEPTH = 5
+TREE_DEPTH = 10
 
 
 class LiftedRidgeHeuristic:
@@ -57,9 +57,9 @@ class LiftedRidgeHeuristic:
     fix pays. The tree then walks into the trap and never sees the horizon that would
     tell (thts, 100 trials, 10 episodes: 1/10 with depth 0 and initialisation, 0/10 with
     depth 0 alone on last session's model). A few random decisions before ``V̂`` reach past
-    such dips (9/10 at depth 5; over 50 episodes 47/50 on 6x6 and 50/50 on 5x5, and on
-    12-parcel deliveries 5/50 against 0/50 without a heuristic; docs/heuristics.md,
-    "The tree search").
+    such dips: over 50 episodes, 10 of them give 50/50 on 6x6 and 5x5 (5 gave 47/50 and
+    50/50), and 6/50 on 12-parcel deliveries against 0/50 without a heuristic
+    (docs/heuristics.md, "The tree search").
     """
 
     kind: Literal["state", "action"] = "state"

@@ -90,7 +90,7 @@ def test_a_learned_value_is_read_after_random_decisions_in_the_tree_search(
 ) -> None:
     """`run --heuristic ridge-WL` without --depth: the tree search values its leaves by
     TREE_DEPTH random decisions plus V̂, and the default planner drops its initialisation
-    from V̂ (PROST's recipe for h_add, which a learned value misleads: 1/10 against 9/10
+    from V̂ (PROST's recipe for h_add, which a learned value misleads: 1/10 against 10/10
     on 6x6 toolboxes, docs/heuristics.md); a --depth or --init the user gives is kept."""
     import relplan.cli.run as run_cli
     from relplan.learn.lifted_heuristic import TREE_DEPTH
