@@ -659,7 +659,8 @@ def _start(st, words, timers, key, sc):  # pragma: no cover - compiled
         if st.has_random and st.init_dist[s] >= 0:
             zero = np.int64(0)  # t and phase 0, not literals (see _decision_lengths)
             timers[s] = _length(st, st.init_dist[s], key, zero, zero, st.timer_fact[s])
-    return _chain(st, words, timers, key, 0, sc)
+    # t = 0 as np.int64: the literal, inlined, reached _length as a version of its own
+    return _chain(st, words, timers, key, np.int64(0), sc)
 
 
 # The API: each function called from other compiled code (the ``_`` versions above are
