@@ -43,6 +43,8 @@ class PlannerSetting:
     init: Literal["none", "heuristic"] = "none"  # thts
     init_visits: int = 1  # thts
     init_samples: int | None = None  # thts (None: its default)
+    init_ends: bool | None = None  # thts (None: its default)
+    risk: bool = False  # thts: leaf and initial values weigh running activities' dead ends
 
     def with_heuristic(self, name: str, depth: int | None = None) -> PlannerSetting:
         """The same setting with heuristic ``name`` (at ``depth``, or the setting's own
@@ -64,6 +66,10 @@ class PlannerSetting:
             parts.append(f"heuristic {self.heuristic}")
         if self.init != "none":
             parts.append(f"init {self.init}")
+        if self.init_ends is False:
+            parts.append("init-ends off")
+        if self.risk:
+            parts.append("risk")
         return ", ".join(parts)
 
 
@@ -114,6 +120,8 @@ def build_planner(
             init=s.init,
             init_visits=s.init_visits,
             **({} if s.init_samples is None else {"init_samples": s.init_samples}),
+            **({} if s.init_ends is None else {"init_ends": s.init_ends}),
+            risk=s.risk,
             wave=s.wave,
             rollout_dead_ends=s.rollout_dead_ends,
         )
@@ -124,9 +132,11 @@ def build_planner(
 # The default of `relplan run FILE` (see docs/planners.md, "The default planner").
 # THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
 # nodes initialised from h_add on the all-outcomes determinisation (PROST's recipe) and
-# new leaves valued by it, 100 trials per decision; thts's own defaults for the rest
-# (self-loops valued by their parent; initial values sampled on to the end of the running
-# activities, 8 samples of a random decision).
+# new leaves valued by it, the risk of running activities valued (their ends' dead-end
+# mass counted exactly, the estimate on the safe determinisation; thts/risk.py), 60
+# trials per decision; thts's own defaults for the rest (self-loops valued by their
+# parent; initial values sampled on to the end of the running activities, 8 samples of a
+# random decision).
 DEFAULT = PlannerSetting(
-    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=100
+    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=60, risk=True
 )
