@@ -202,3 +202,31 @@ class Optimist:
 
     def action_values(self, bs, applicable):
         raise NotImplementedError
+
+
+# two items; for each a safe activity in two stages, or a one-stage shortcut that breaks
+# the item (a dead end) with probability 0.4 when it ends
+SHORTCUT = """
+domain shortcut
+types { agent, item }
+objects { R1, R2 : agent  A, B : item }
+predicates { (half item) (done item) (broken item) (busy thing) }
+activities { (safe agent item) (risky agent item) }
+options { wait = on horizon = 30 }
+rewards { goal = 100 step_cost = 1 dead_end = 100 }
+DecisionRule start_safe { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (broken X)! } { (safe G X)=1.0 (busy G) (busy X) } }
+Rule end_safe { G: agent, X: item { (Terminate safe G X) (half X)! }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X) } }
+Rule end_safe_again { G: agent, X: item { (Terminate safe G X) (half X) }
+  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X)! (done X) } }
+DecisionRule start_risky { G: agent, X: item
+  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (risky G X)=1.0 (busy G) (busy X) } }
+Rule end_risky { G: agent, X: item { (Terminate risky G X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (done X) }
+  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (broken X) }
+  p=[.6 .4] }
+start { }
+goal { (done A) (done B) }
+deadend { X: item { (broken X) } }
+"""

@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from testsupport import CHAINING_LOOP, DOMAINS, Optimist, load_task, task_from_text
+from testsupport import CHAINING_LOOP, DOMAINS, SHORTCUT, Optimist, load_task, task_from_text
 
 from relplan.plan.episode import run_episode, run_episodes
 from relplan.plan.protocol import make_simulator_for
@@ -372,34 +372,6 @@ def _children(tree, j):
     while ch >= 0:
         yield ch
         ch = tree.sibling[ch]
-
-
-# two items; for each a safe activity in two stages, or a one-stage shortcut that breaks
-# the item (a dead end) with probability 0.4 when it ends
-SHORTCUT = """
-domain shortcut
-types { agent, item }
-objects { R1, R2 : agent  A, B : item }
-predicates { (half item) (done item) (broken item) (busy thing) }
-activities { (safe agent item) (risky agent item) }
-options { wait = on horizon = 30 }
-rewards { goal = 100 step_cost = 1 dead_end = 100 }
-DecisionRule start_safe { G: agent, X: item
-  { (busy G)! (busy X)! (done X)! (broken X)! } { (safe G X)=1.0 (busy G) (busy X) } }
-Rule end_safe { G: agent, X: item { (Terminate safe G X) (half X)! }
-  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X) } }
-Rule end_safe_again { G: agent, X: item { (Terminate safe G X) (half X) }
-  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X)! (done X) } }
-DecisionRule start_risky { G: agent, X: item
-  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (risky G X)=1.0 (busy G) (busy X) } }
-Rule end_risky { G: agent, X: item { (Terminate risky G X) }
-  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (done X) }
-  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (broken X) }
-  p=[.6 .4] }
-start { }
-goal { (done A) (done B) }
-deadend { X: item { (broken X) } }
-"""
 
 
 @pytest.mark.parametrize("compiled", [True, False])

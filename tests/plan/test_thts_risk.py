@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from testsupport import task_from_text
+from testsupport import SHORTCUT, task_from_text
 
 from relplan.plan.determinise import without_risky_outcomes
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
@@ -22,39 +22,23 @@ from relplan.plan.thts.risk import dead_masses
 from relplan.plan.thts.select import MAXUCT
 from relplan.sim import step as ST
 
-# two agents, two items; the risky way ends in a broken item (a declared dead end) with 0.4
-# when the activity ends, the safe way takes two activities and never breaks anything.
-# `slow` is risky too, with a longer activity, so two risks end at different times.
-RISKY = """
-domain risky
-types { agent, item }
-objects { R1, R2 : agent  A, B : item }
-predicates { (half item) (done item) (broken item) (busy thing) }
-activities { (safe agent item) (risky agent item) (slow agent item) }
-options { wait = on horizon = 30 }
-rewards { goal = 100 step_cost = 1 dead_end = 100 }
-DecisionRule start_safe { G: agent, X: item
-  { (busy G)! (busy X)! (done X)! (broken X)! } { (safe G X)=1.0 (busy G) (busy X) } }
-Rule end_safe { G: agent, X: item { (Terminate safe G X) (half X)! }
-  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X) } }
-Rule end_safe_again { G: agent, X: item { (Terminate safe G X) (half X) }
-  { (Terminate safe G X)! (safe G X)! (busy G)! (busy X)! (half X)! (done X) } }
-DecisionRule start_risky { G: agent, X: item
-  { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (risky G X)=1.0 (busy G) (busy X) } }
-Rule end_risky { G: agent, X: item { (Terminate risky G X) }
-  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (done X) }
-  { (Terminate risky G X)! (risky G X)! (busy G)! (busy X)! (broken X) }
-  p=[.6 .4] }
+# two agents, two items: the shortcut domain (the risky way ends in a broken item, a
+# declared dead end, with 0.4 when the activity ends; the safe way takes two activities and
+# never breaks anything), plus `slow`, risky too with a longer activity, so that two risks
+# end at different times
+SLOW = """\
 DecisionRule start_slow { G: agent, X: item
   { (busy G)! (busy X)! (done X)! (half X)! (broken X)! } { (slow G X)=2.0 (busy G) (busy X) } }
 Rule end_slow { G: agent, X: item { (Terminate slow G X) }
   { (Terminate slow G X)! (slow G X)! (busy G)! (busy X)! (done X) }
   { (Terminate slow G X)! (slow G X)! (busy G)! (busy X)! (broken X) }
   p=[.5 .5] }
-start { }
-goal { (done A) (done B) }
-deadend { X: item { (broken X) } }
 """
+RISKY = (
+    SHORTCUT.replace("domain shortcut", "domain risky")
+    .replace("(risky agent item) }", "(risky agent item) (slow agent item) }")
+    .replace("start { }", SLOW + "start { }")
+)
 
 # the same without the dead-end declaration: a broken item can never be started again
 # (every start needs (broken X)!), so the goal is out of reach, which only h_max proves
