@@ -49,6 +49,16 @@ def task_from_text(
     return load_task(Path(name), text, max_groundings)
 
 
+def courier_task(highway: str | None = None) -> GroundTask:
+    """courier-deadline.rules grounded; with ``highway`` (a duration, e.g.
+    ``exponential(2.6)``) in place of its highway's ``discrete(1.0 9.0 p=[.8 .2])``."""
+    text = (DOMAINS / "courier-deadline.rules").read_text()
+    if highway is not None:
+        assert "discrete(1.0 9.0 p=[.8 .2])" in text
+        text = text.replace("discrete(1.0 9.0 p=[.8 .2])", highway)
+    return task_from_text(text, "courier.rules")
+
+
 @functools.cache
 def domain_task(path: Path) -> GroundTask:
     """A domain file's grounded task, grounded once per test session."""

@@ -6,30 +6,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from testsupport import DOMAINS, default_planner
+from testsupport import courier_task, default_planner
 
-from relplan.ground import ground
-from relplan.lang import load_text
 from relplan.plan.episode import run_episode
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.uct import UCTOptions, UCTPlanner, default_timer_grid
-
-COURIER = DOMAINS / "courier-deadline.rules"
-
-
-def _courier(highway: str | None = None):
-    text = COURIER.read_text()
-    if highway is not None:
-        text = text.replace("discrete(1.0 9.0 p=[.8 .2])", highway)
-    return ground(load_text(text, "courier.rules").domain)
 
 
 @pytest.mark.parametrize("planner", ["mc", "uct", "thts", "default"])
 def test_planners_take_the_back_road(planner: str) -> None:
     """The exact optimum (94, tests/plan/test_exact_durations.py): the highway's mean is
     shorter but its spread misses the deadline; a planner that used the mean would drive it."""
-    task = _courier()
+    task = courier_task()
     if planner == "mc":
         p = MCPlanner(task, MCOptions(rollouts=100, backup="mean"), engine="fast")
     elif planner == "uct":
@@ -45,9 +34,9 @@ def test_planners_take_the_back_road(planner: str) -> None:
 def test_uct_grid_bounds_the_children_of_a_continuous_chance_node() -> None:
     """Exact keys: one child per simulation through the highway (every draw a new timer);
     the default grid (a quarter of the mean 2.6) puts them into far fewer cells."""
-    task = _courier("exponential(2.6)")
+    task = courier_task("exponential(2.6)")
     assert default_timer_grid(task) == pytest.approx(0.65)
-    assert default_timer_grid(_courier()) is None  # discrete: exact keys, as before
+    assert default_timer_grid(courier_task()) is None  # discrete: exact keys, as before
     highway = task.decision_index("take_highway V")
     counts = {}
     for grid in (0.0, None):

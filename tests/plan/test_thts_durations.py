@@ -7,24 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from testsupport import DOMAINS, default_planner, optimal_decisions
+from testsupport import DOMAINS, courier_task, default_planner, load_task, optimal_decisions
 
-from relplan.ground import ground
-from relplan.lang import load_text
 from relplan.plan.episode import run_episodes
 from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.thts.planner import default_timer_grid
 from relplan.sim import step as ST
 
-COURIER = DOMAINS / "courier-deadline.rules"
 TOOLBOX_DURATIONS = DOMAINS / "toolbox-durations.rules"
-
-
-def _courier(highway: str | None = None):
-    text = COURIER.read_text()
-    if highway is not None:
-        text = text.replace("discrete(1.0 9.0 p=[.8 .2])", highway)
-    return ground(load_text(text, "courier.rules").domain)
 
 
 def _root_chance(p: THTSPlanner, decision: int) -> int:
@@ -53,7 +43,7 @@ def test_starting_a_random_length_is_a_chance_outcome() -> None:
     solved from the first sampled length), and its value is the expectation over both
     lengths, 0.8 * 97 + 0.2 * (-108) = 56, not the fast draw's 97. The back road (a fixed
     4.0) stays deterministic and is solved exactly: 94."""
-    task = _courier()
+    task = courier_task()
     p = THTSPlanner(task, THTSOptions(rollouts=300, backup="maxuct"))
     _, decision = _plan_start(p)
     high = _root_chance(p, task.decision_index("take_highway V"))
@@ -72,7 +62,7 @@ def test_a_timer_grid_bounds_the_children_of_a_continuous_chance_node(highway: s
     new timer. The default grid (a quarter of the mean) keys them by cell: uniform(1 3)
     on a grid of 0.5 has 4 cells, (1, 1.5] .. (2.5, 3]; the exponential's cells beyond a
     few means are seldom drawn."""
-    task = _courier(highway)
+    task = courier_task(highway)
     grid = default_timer_grid(task)
     assert grid == pytest.approx(0.5 if highway.startswith("uniform") else 0.65)
     high = task.decision_index("take_highway V")
@@ -94,7 +84,7 @@ def test_a_timer_grid_bounds_the_children_of_a_continuous_chance_node(highway: s
 def test_the_kept_root_takes_the_state_reached_on_a_grid() -> None:
     """After a real step, the kept child stands for its cell; the search goes on from the
     state the episode reached (its exact timers), not from the first state of the cell."""
-    task = _courier("uniform(1.0 3.0)")
+    task = courier_task("uniform(1.0 3.0)")
     p = THTSPlanner(task, THTSOptions(rollouts=200, solve=False))
     start, _ = _plan_start(p)
     high = task.decision_index("take_highway V")
@@ -108,7 +98,7 @@ def test_the_kept_root_takes_the_state_reached_on_a_grid() -> None:
 
 
 def test_thts_on_continuous_durations_is_deterministic_by_seed() -> None:
-    task = _courier("exponential(2.6)")
+    task = courier_task("exponential(2.6)")
     runs = [
         [e.return_ for e in run_episodes(task, THTSPlanner(task), 6, seed=3).episodes]
         for _ in range(2)
@@ -123,7 +113,7 @@ def test_the_default_nears_the_optimum_on_toolbox_durations() -> None:
     with h_add leaves, the default for random durations before thts planned with them,
     83.08)."""
     episodes = 20
-    task = ground(load_text(TOOLBOX_DURATIONS.read_text(), "toolbox-durations.rules").domain)
+    task = load_task(TOOLBOX_DURATIONS)
     summary = run_episodes(task, default_planner(task), episodes, seed=0)
     mean, _, least = optimal_decisions(TOOLBOX_DURATIONS)
     assert summary.success_rate == 1.0
