@@ -240,18 +240,20 @@ def run(
                 )
             h, heuristic, depth, init = None, "none", None, Init.none
     if own_depth and depth is not None and h is not None:
-        how = f"--depth {depth}"
+        also = ""
         tree_depth = getattr(h, "tree_depth", None)
         if planner is PlannerName.thts and tree_depth is not None:
             # a learned value is read after random decisions in the tree too, not at the
             # leaf itself nor as new nodes' initial values (relplan.learn.lifted_heuristic)
             depth = tree_depth
-            how = f"--depth {depth}"
             if own_init and init is not Init.none:
                 init = Init.none
-                how += " --init none (a learned value)"
+                also = " --init none (a learned value)"
         if not quiet:
-            err.print(f"note: --heuristic {heuristic} without --depth: using {how}", markup=False)
+            err.print(
+                f"note: --heuristic {heuristic} without --depth: using --depth {depth}{also}",
+                markup=False,
+            )
     try:
         the_planner = _make_planner(
             task,
