@@ -33,6 +33,7 @@ average at the start and after each run, on this machine only (no cross-run comp
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -45,13 +46,15 @@ import numpy as np
 
 import relplan
 from relplan.ground.task import GroundTask
-from relplan.learn.collect import CollectStats, collect
+from relplan.learn.collect import CollectStats, collect, default_planner
 from relplan.learn.dataset import DatasetWriter, read_dataset
 from relplan.learn.features import FeatureKind
-from relplan.learn.lifted import DEFAULT_ITERATIONS
+from relplan.learn.heuristic import has_success_counts
+from relplan.learn.lifted import DEFAULT_HASH, DEFAULT_ITERATIONS, WL_HASHES
 from relplan.learn.lifted_heuristic import TREE_DEPTH, LiftedRidgeHeuristic
 from relplan.learn.model import load_model, save_model
 from relplan.learn.train import fit_model
+from relplan.plan.defaults import DEFAULT
 from relplan.plan.episode import run_episodes
 from relplan.plan.mc import MCOptions, MCPlanner
 from relplan.plan.thts import THTSOptions, THTSPlanner
@@ -101,6 +104,12 @@ def label(size: tuple[int, ...]) -> str:
     return "x".join(map(str, size))
 
 
+def training_planner(task: GroundTask, args: argparse.Namespace):
+    """None (collect's own mc at ``--train-rollouts``), or the default planner of
+    ``relplan run`` (thts, MaxUCT, h_add, risk) at its own trials, whose Q are the targets."""
+    return None if args.train_planner == "mc" else default_planner(task)
+
+
 def collect_training(
     module: str, sizes: list[tuple[int, ...]], path: Path, args: argparse.Namespace
 ) -> CollectStats:
@@ -113,6 +122,7 @@ def collect_training(
                 collect(
                     task,
                     writer,
+                    planner=training_planner(task, args),
                     rollouts=args.train_rollouts,
                     episodes=episodes,
                     explore=explore,
@@ -127,7 +137,23 @@ def collect_training(
 
 def make_planner(task: GroundTask, heuristic, args: argparse.Namespace):
     """The planner of the comparison: without a heuristic, full random rollouts; with one,
-    its values where the rollouts are cut (mc) or at the leaves and new nodes (thts)."""
+    its values where the rollouts are cut (mc) or at the leaves and new nodes (thts).
+    ``default``: relplan run's default planner (thts + h_add + risk) against the same with
+    the learned heuristic in h_add's place, as ``relplan run --heuristic ridge-WL`` sets it
+    up (its values after ``--depth`` random decisions, ``--init``)."""
+    if args.planner == "default":
+        from relplan.plan.defaults import build_planner
+
+        if heuristic is None:
+            return default_planner(task, args.rollouts)
+        learned = dataclasses.replace(
+            DEFAULT,
+            rollouts=args.rollouts,
+            heuristic=heuristic.name,
+            depth=args.depth,
+            init=args.init,
+        )
+        return build_planner(task, learned, heuristic)
     if args.planner == "thts":
         prost = args.init == "heuristic"
         opts_t = THTSOptions(
@@ -252,6 +278,17 @@ def table(result: dict) -> str:
 
 
 def setting(args: argparse.Namespace) -> str:
+    if args.planner == "default":
+        how = (
+            "its values at the leaves and in new nodes"
+            if args.init == "heuristic"
+            else f"leaves valued by {args.depth} random decisions, then its value"
+        )
+        return (
+            f"relplan run's default planner (thts, MaxUCT, risk), {args.rollouts} "
+            f"trials/decision; none: its h_add (no learning); a learned heuristic in h_add's "
+            f"place: {how}"
+        )
     if args.planner == "thts":
         how = (
             "its values at the leaves and in new nodes"
@@ -268,12 +305,27 @@ def setting(args: argparse.Namespace) -> str:
     )
 
 
+def data_tag(args: argparse.Namespace) -> str:
+    """What sets the models apart from the default recipe's (mc data, the default hash)."""
+    tag = "" if args.train_planner == "mc" else f"-train-{args.train_planner}"
+    return tag + ("" if args.hash == DEFAULT_HASH else f"-{args.hash}")
+
+
+def stem_of(args: argparse.Namespace) -> str:
+    """The name of the run's JSON, table and figure."""
+    stem = f"transfer-{args.family}-{args.planner}"
+    if args.planner == "thts" and args.init == "heuristic":
+        stem += "-init"
+    return stem + data_tag(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("family", choices=sorted(FAMILIES))
-    p.add_argument("--planner", choices=("mc", "thts"), default="mc")
+    p.add_argument("--planner", choices=("mc", "thts", "default"), default="mc")
     p.add_argument("--kinds", default="WL,PC", help="lifted feature kinds to compare")
     p.add_argument("--iterations", type=int, default=DEFAULT_ITERATIONS, help="WL iterations")
+    p.add_argument("--hash", choices=WL_HASHES, default=DEFAULT_HASH, help="WL's message hash")
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--rollouts", type=int, default=None, help="default: 50 (mc), 100 (thts)")
     p.add_argument("--depth", type=int, default=None, help=f"default: 10 (mc), {TREE_DEPTH} (thts)")
@@ -283,7 +335,14 @@ def main(argv: list[str] | None = None) -> int:
         default="none",
         help="thts: heuristic = the heuristic at depth 0 and in new nodes (PROST's recipe)",
     )
-    p.add_argument("--train-rollouts", type=int, default=200)
+    p.add_argument("--train-rollouts", type=int, default=200, help="mc's, when it collects")
+    p.add_argument(
+        "--train-planner",
+        choices=("mc", "thts"),
+        default="mc",
+        help="who collects the training data: mc (targets: best rollout returns) or the "
+        "default planner (thts + h_add + risk; targets: its MaxUCT Q)",
+    )
     p.add_argument("--train-greedy", type=int, default=None, help="default: 6 toolbox, 4 delivery")
     p.add_argument("--train-explore", type=int, default=None, help="default: 3 toolbox, 2 delivery")
     p.add_argument("--seed", type=int, default=1)
@@ -296,16 +355,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     if args.replot:
-        stem = f"transfer-{args.family}-{args.planner}" + (
-            "-init" if args.planner == "thts" and args.init == "heuristic" else ""
-        )
+        stem = stem_of(args)
         result = json.loads((args.out / f"{stem}.json").read_text())
         figure(result, args.figure or ROOT / "docs" / "figures" / stem)
         return 0
     if args.rollouts is None:
-        args.rollouts = 100 if args.planner == "thts" else 50
+        args.rollouts = {"thts": 100, "mc": 50, "default": DEFAULT.rollouts}[args.planner]
     if args.depth is None:
-        args.depth = TREE_DEPTH if args.planner == "thts" else 10
+        args.depth = 10 if args.planner == "mc" else TREE_DEPTH
     explore, greedy = TRAIN_EPISODES[args.family]
     args.train_explore = explore if args.train_explore is None else args.train_explore
     args.train_greedy = greedy if args.train_greedy is None else args.train_greedy
@@ -313,7 +370,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.only:
         test_sizes = [s for s in test_sizes if label(s) in args.only.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
-    data = args.out / f"train-{args.family}.jsonl"
+    data = args.out / (
+        f"train-{args.family}.jsonl"
+        if args.train_planner == "mc"
+        else f"train-{args.family}-{args.train_planner}.jsonl"
+    )
     t0 = time.perf_counter()
     if not data.exists():
         stats = collect_training(module, train_sizes, data, args)
@@ -326,8 +387,15 @@ def main(argv: list[str] | None = None) -> int:
     models = {}
     fits = {}
     for kind in (FeatureKind(k) for k in args.kinds.split(",")):
-        base = args.out / f"model-{args.family}-{kind.value}"
-        res = fit_model(ds, kind, seed=args.seed, drop_unreached=True, iterations=args.iterations)
+        base = args.out / (f"model-{args.family}-{kind.value}" + data_tag(args))
+        res = fit_model(
+            ds,
+            kind,
+            seed=args.seed,
+            drop_unreached=has_success_counts(ds),  # mc's data; thts's Q need no dropping
+            iterations=args.iterations,
+            wl_hash=args.hash,
+        )
         save_model(res.model, base)
         models[f"ridge-{kind.value}"] = load_model(base)
         info = res.model.meta.training
@@ -344,10 +412,12 @@ def main(argv: list[str] | None = None) -> int:
         "size_label": size_label,
         "train": [label(s) for s in train_sizes],
         "train_records": len(ds),
+        "train_planner": args.train_planner,
         "fits": fits,
         "planner": args.planner,
         "setting": setting(args),
         "iterations": args.iterations,
+        "wl_hash": args.hash,
         "rollouts": args.rollouts,
         "depth": 0 if args.planner == "thts" and args.init == "heuristic" else args.depth,
         "init": args.init if args.planner == "thts" else None,
@@ -376,9 +446,7 @@ def main(argv: list[str] | None = None) -> int:
             ),
             flush=True,
         )
-    stem = f"transfer-{args.family}-{args.planner}"
-    if args.planner == "thts" and args.init == "heuristic":
-        stem += "-init"
+    stem = stem_of(args)
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out / f"{stem}.md").write_text(table(result) + "\n")
     fig = args.figure or ROOT / "docs" / "figures" / stem

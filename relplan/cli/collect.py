@@ -1,4 +1,5 @@
-"""`relplan collect FILE -o OUT.jsonl`: run the mc planner and record every visited state."""
+"""`relplan collect FILE -o OUT.jsonl`: run a planner (mc, or the default thts) and record
+every visited state."""
 
 from __future__ import annotations
 
@@ -12,10 +13,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from relplan.cli.app import app, err, fail, out
 from relplan.cli.common import TIES_HELP, Ties, ground_or_exit, is_interrupt
-from relplan.learn.collect import CollectStats, collect
+from relplan.learn.collect import CollectStats, collect, default_planner
 from relplan.learn.dataset import DatasetWriter
 from relplan.learn.errors import LearnError
+from relplan.plan.heuristic import HeuristicError
 from relplan.plan.mc import MCOptions
+
+# mc's rollouts per decision, when -n is not given (thts takes the default planner's)
+MC_ROLLOUTS = 1000
 
 
 class _StopRequest:
@@ -69,7 +74,23 @@ def collect_command(
     output: Path = typer.Option(
         ..., "--output", "-o", help="The dataset to write (JSON Lines).", show_default=False
     ),
-    rollouts: int = typer.Option(1000, "--rollouts", "-n", min=1, help="mc rollouts per decision."),
+    rollouts: int | None = typer.Option(
+        None,
+        "--rollouts",
+        "-n",
+        min=1,
+        help=f"mc rollouts per decision (default {MC_ROLLOUTS}), or thts trials (default: "
+        "the default planner's).",
+        show_default=False,
+    ),
+    planner: str = typer.Option(
+        "mc",
+        "--planner",
+        help="mc (targets: each state's best rollout return), or thts: the default planner "
+        "of `relplan run` (MaxUCT, h_add, the risk of running activities valued), whose "
+        "backed-up Q per action is recorded and becomes the target (an expectation over "
+        "outcomes, so risky states are valued with their risk).",
+    ),
     episodes: int = typer.Option(10, "--episodes", "-e", min=1, help="Episodes to run."),
     explore: float = typer.Option(
         0.0,
@@ -93,7 +114,11 @@ def collect_command(
     ties: Ties = typer.Option(Ties.random, "--ties", help=TIES_HELP),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
-    """Run the mc planner and write one record per visited state (see docs/data.md)."""
+    """Run a planner (mc, or thts) and write one record per visited state (see docs/data.md)."""
+    if planner not in ("mc", "thts"):
+        raise fail(f"--planner {planner!r}: collect runs mc or thts", "use --planner mc or thts")
+    if planner == "thts" and twin:
+        raise fail("--twin is an mc collection's option", "drop --twin, or use --planner mc")
     tasks = [ground_or_exit(f) for f in files]
     task = tasks[0]
     sig = task.signature.hash if task.signature is not None else None
@@ -164,12 +189,13 @@ def collect_command(
                     collect(
                         t,
                         writer,
-                        rollouts=rollouts,
+                        planner=None if planner == "mc" else default_planner(t, rollouts, engine),
+                        rollouts=rollouts or MC_ROLLOUTS,
                         episodes=episodes,
                         explore=explore,
                         seed=seed,
                         first_episode=first,
-                        options=MCOptions(rollouts=rollouts, ties=ties.value),
+                        options=MCOptions(rollouts=rollouts or MC_ROLLOUTS, ties=ties.value),
                         engine=engine,
                         on_step=on_step,
                         on_episode=on_episode,
@@ -186,6 +212,8 @@ def collect_command(
                 interrupted = True
             except ValueError as exc:  # bad engine name and the like
                 raise fail(str(exc)) from None
+            except HeuristicError as exc:  # the default planner's h_add does not apply
+                raise fail(exc.message, exc.hint or "use --planner mc") from None
     except LearnError as exc:
         raise fail(exc.message, exc.hint) from None
     dt = time.perf_counter() - t0

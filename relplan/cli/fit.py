@@ -13,7 +13,7 @@ from relplan.cli.app import app, err, fail, out
 from relplan.learn.dataset import read_dataset
 from relplan.learn.errors import LearnError
 from relplan.learn.features import parse_kind
-from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace
+from relplan.learn.lifted import DEFAULT_HASH, DEFAULT_ITERATIONS, WL_HASHES, LiftedSpace
 from relplan.learn.model import model_paths, save_model
 from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult
 from relplan.learn.train import fit_model
@@ -152,12 +152,20 @@ def fit_command(
         max=8,
         help="WL: colour-refinement iterations (the others ignore it).",
     ),
+    wl_hash: str = typer.Option(
+        DEFAULT_HASH,
+        "--hash",
+        help="WL: hash each node's neighbour colours as a multiset (counts) or a set "
+        "(which colours, not how many: wlplan's default). The others ignore it.",
+    ),
 ) -> None:
     """Fit a ridge model with the thesis's features; print χ per λ; write the model files."""
     try:
         kind = parse_kind(features)
     except LearnError as exc:
         raise fail(exc.message, exc.hint) from None
+    if wl_hash not in WL_HASHES:
+        raise fail(f"--hash {wl_hash!r}: not a WL hash", f"use one of {', '.join(WL_HASHES)}")
     value = _parse_lambda(lam)
     grid = _parse_grid(lambdas)
     if plot is not None:
@@ -183,6 +191,7 @@ def fit_command(
             seed=seed,
             drop_unreached=drop_unreached,
             iterations=iterations,
+            wl_hash=wl_hash,
         )
         save_model(result.model, output)
     except LearnError as exc:
@@ -193,7 +202,7 @@ def fit_command(
     if isinstance(space, LiftedSpace):
         columns = f"{space.n_features} colours"
         if kind.value == "WL":
-            columns += f" after {space.iterations} iterations"
+            columns += f" after {space.iterations} iterations ({space.hash} hash)"
         instances = len(ds.instances)
         out.print(
             f"{train}: {len(ds)} states of {instances} instance{'s' * (instances != 1)}, "

@@ -1,7 +1,9 @@
-"""Collecting training data: run the ``mc`` planner and record every state it visits.
+"""Collecting training data: run a planner (``mc`` by default) and record every state it visits.
 
 Each decision step becomes one :class:`~relplan.learn.dataset.StateRecord` holding the
-planner's statistics for every applicable action (best return, mean return, rollouts);
+planner's statistics for every applicable action (best return, mean return, rollouts;
+with a tree search, ``planner=`` a :class:`~relplan.plan.thts.THTSPlanner`, also its
+backed-up Q, which becomes the state's target: :meth:`StateRecord.value`);
 the state where an episode ends is recorded too, with its end flags and no actions. With
 ``explore = ε`` the episode runner executes a uniformly random action with probability ε
 instead of the planner's (the thesis's "new training data", which reach dead ends); the
@@ -30,7 +32,7 @@ from relplan.learn.dataset import DatasetWriter, StateRecord, make_record
 from relplan.plan.episode import EpisodeResult, StepRecord, run_episode
 from relplan.plan.heuristic import Heuristic
 from relplan.plan.mc import MCOptions, MCPlanner
-from relplan.plan.protocol import Decision, make_simulator_for
+from relplan.plan.protocol import Decision, Planner, make_simulator_for
 from relplan.sim.batch import Simulator
 
 # run_episode splits SeedSequence([seed, episode]) into children 0, 1, 2 (world, planner,
@@ -48,6 +50,20 @@ class CollectStats:
     explored: int = 0
     twins: int = 0  # states evaluated a second time (with twin=True)
     timed_out: bool = False  # a caller's time limit stopped the collection early
+
+
+def default_planner(task: GroundTask, trials: int | None = None, engine: str = "auto") -> Planner:
+    """``relplan run``'s default planner (:data:`relplan.plan.defaults.DEFAULT`: thts,
+    MaxUCT, h_add, the risk of running activities valued), at ``trials`` per decision if
+    given: the collector whose Q weigh every outcome (``collect --planner thts``)."""
+    import dataclasses
+
+    from relplan.plan.defaults import DEFAULT, build_planner
+    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+    setting = DEFAULT if trials is None else dataclasses.replace(DEFAULT, rollouts=trials)
+    h = make_heuristic(setting.heuristic, HeuristicRequest(task=task, quiet=True))
+    return build_planner(task, setting, h, engine=engine)
 
 
 def twin_generator(seed: int, episode: int) -> np.random.Generator:
@@ -94,11 +110,15 @@ def step_record(
     rec: StepRecord,
     twin: Decision | None = None,
     instance: str | None = None,
+    with_q: bool = False,
 ) -> StateRecord:
-    """The record of one decision step; ``twin`` is the second evaluation of its state."""
+    """The record of one decision step; ``twin`` is the second evaluation of its state;
+    ``with_q``: keep the decision's Q per action (a tree search's backed-up values; mc's
+    Q is its best return, already recorded)."""
     d = rec.decision
     applicable = np.flatnonzero(d.applicable)
     actions = [(int(a), _num(d.best[a]), _num(d.mean[a]), int(d.visits[a])) for a in applicable]
+    qs = [_num(d.q[a]) for a in applicable] if with_q else None
     twins: list[float | None] | None = None
     twin_successes: list[int | None] | None = None
     if twin is not None:
@@ -125,6 +145,7 @@ def step_record(
         successes=successes,
         twin_successes=twin_successes,
         instance=instance,
+        qs=qs,
     )
 
 
@@ -165,22 +186,29 @@ def collect(
     twin: bool = False,
     instance: str | None = None,
     heuristic: Heuristic | None = None,
+    planner: Planner | None = None,
 ) -> CollectStats:
-    """Run ``episodes`` mc episodes and write a record per visited state.
+    """Run ``episodes`` mc episodes (or ``planner``'s) and write a record per visited state.
 
     Episode ``first_episode + i`` is seeded by ``(seed, first_episode + i)``, so appending
     to a file continues its numbering with fresh episodes. ``stats`` (updated in place) lets a
     caller that is interrupted see how far the collection got. With ``twin`` every step's
     state is evaluated a second time (see the module docstring; final states have no
-    actions and get no twin).
+    actions and get no twin). ``planner`` replaces mc (``rollouts``, ``options`` and
+    ``heuristic`` are then its own business); its records keep its Q per action when it is
+    not mc. Twins are mc's only.
     """
-    opts = options or MCOptions(rollouts=rollouts)
-    planner = MCPlanner(task, opts, heuristic, engine=engine)
+    if planner is not None and twin:
+        raise ValueError("twin evaluations are an mc collection's (planner mc)")
+    twins = None
+    if planner is None:
+        opts = options or MCOptions(rollouts=rollouts)
+        planner = MCPlanner(task, opts, heuristic, engine=engine)
+        # the same options and rollout simulator: an identical planner, independent draws
+        if twin:
+            twins = TwinEvaluator(task, opts, engine=engine, simulator=planner.rollouts.sim)
+    with_q = not isinstance(planner, MCPlanner)
     world = make_simulator_for(task, engine)
-    # the same options and rollout simulator: an identical planner, independent draws
-    twins = (
-        TwinEvaluator(task, opts, engine=engine, simulator=planner.rollouts.sim) if twin else None
-    )
     stats = stats if stats is not None else CollectStats()
     for i in range(episodes):
         ep = first_episode + i
@@ -189,7 +217,7 @@ def collect(
 
         def _step(t: GroundTask, rec: StepRecord, ep: int = ep) -> None:
             second = twins.evaluate(rec) if twins is not None else None
-            writer.write(step_record(t, ep, rec, second, instance))
+            writer.write(step_record(t, ep, rec, second, instance, with_q))
             stats.records += 1
             stats.explored += rec.explored
             stats.twins += second is not None

@@ -62,6 +62,11 @@ class ActionRecord(BaseModel):
     successes: int | None = Field(default=None, ge=0)
     # The same count in the twin evaluation (`collect --twin`); None without a twin.
     twin_successes: int | None = Field(default=None, ge=0)
+    # The planner's own estimate of the action's value, where it is not `best`: a tree
+    # search's backed-up Q (thts, `collect --planner thts`: MaxUCT's expectation over the
+    # outcomes, so a risky action is worth its risk). Set even with 0 visits when the
+    # planner initialised the action (from a heuristic). None in mc data.
+    q: float | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> ActionRecord:
@@ -73,7 +78,7 @@ class ActionRecord(BaseModel):
             )
         if self.rollouts > 0 and (self.best is None or self.mean is None):
             raise ValueError("an action with rollouts needs numeric best and mean returns")
-        for v in (self.best, self.mean, self.twin):
+        for v in (self.best, self.mean, self.twin, self.q):
             if v is not None and not math.isfinite(v):
                 raise ValueError("returns must be finite numbers")
         return self
@@ -84,7 +89,7 @@ class ActionRecord(BaseModel):
         # collected without --twin stay byte for byte what they were before the field
         # existed (and readable by a relplan that predates it).
         data: dict[str, object] = handler(self)
-        for key in ("twin", "successes", "twin_successes"):
+        for key in ("twin", "successes", "twin_successes", "q"):
             if data.get(key) is None:
                 data.pop(key, None)
         return data
@@ -160,7 +165,16 @@ class StateRecord(BaseModel):
         return data
 
     def value(self) -> float | None:
-        """The V target: the best return over the state's actions (None if no rollouts)."""
+        """The V target: the best return over the state's actions (None if no rollouts);
+        in data that carry the planner's Q (a tree search's), the best Q instead.
+
+        The best return is what mc's max backup estimates, and ignores a risk unless every
+        rollout meets it; a MaxUCT Q takes the expectation over outcomes. On delivery
+        states with a loaded van on a highway (a 0.2 breakdown) mc's best return averaged
+        17.9 where the risk-weighted value is about 2.6 (docs/heuristics.md)."""
+        qs = [a.q for a in self.actions if a.q is not None]
+        if qs:
+            return max(qs)
         best = [a.best for a in self.actions if a.best is not None]
         return max(best) if best else None
 
@@ -222,16 +236,20 @@ def make_record(
     successes: Sequence[int] | None = None,
     twin_successes: Sequence[int | None] | None = None,
     instance: str | None = None,
+    qs: Sequence[float | None] | None = None,
 ) -> StateRecord:
     """A record for ``state``; ``actions`` are (decision index, best, mean, rollouts).
 
     ``twins``, if given, holds one twin estimate per entry of ``actions`` (None where the
     second evaluation gave the action no rollout); ``successes`` one count per entry of the
-    rollouts that reached the goal, ``twin_successes`` the same in the twin evaluation."""
+    rollouts that reached the goal, ``twin_successes`` the same in the twin evaluation;
+    ``qs`` the planner's Q per entry (a tree search's; None where it has none)."""
     if twins is not None and len(twins) != len(actions):
         raise ValueError(f"{len(twins)} twin estimates for {len(actions)} actions")
     if successes is not None and len(successes) != len(actions):
         raise ValueError(f"{len(successes)} success counts for {len(actions)} actions")
+    if qs is not None and len(qs) != len(actions):
+        raise ValueError(f"{len(qs)} Q estimates for {len(actions)} actions")
     recs = []
     for i, (d, best, mean, n) in enumerate(actions):
         n = int(n)
@@ -246,6 +264,7 @@ def make_record(
                 twin=None if twin is None else float(twin),
                 successes=None if successes is None else int(successes[i]),
                 twin_successes=None if twin_ok is None else int(twin_ok),
+                q=None if qs is None or qs[i] is None else float(qs[i]),  # type: ignore[arg-type]
             )
         )
     return StateRecord(

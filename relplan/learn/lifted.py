@@ -15,7 +15,11 @@ name an object and apply to every instance of a domain:
 The hash of a multiset is the wrapping 64-bit sum of its elements' hashes (the splitmix64
 finaliser of colour xor label), so it needs no sorting and no Python ``hash``: the colours
 are the same in every process, whatever the object names or the order of anything.
-Distinct multisets collide with probability about 2⁻⁶⁴ per pair.
+Distinct multisets collide with probability about 2⁻⁶⁴ per pair. With ``hash="set"``
+(wlplan's default) each node's distinct (label, neighbour colour) messages are summed
+once each: a colour says *which* neighbour colours a node has, not how many, so a site
+with five waiting parcels and one with two look alike -- counts that grow with the
+instance are what a linear model extrapolates worst (docs/heuristics.md).
 
 A :class:`LiftedSpace` is the *vocabulary*: the sorted colours seen in the training states,
 one column each. A colour outside it (a state unlike every training state) is ignored,
@@ -40,6 +44,9 @@ from relplan.learn.state_graph import U64, GraphBatch, colour_of, graphs_from_re
 # toolbox 5x5 / 6x6 from 36.4 / 44.1 to 27.3 / 40.2 mean steps (docs/heuristics.md).
 DEFAULT_ITERATIONS = 4
 LIFTED_KINDS = ("WL", "PC")
+# How a WL iteration hashes a node's messages: their multiset, or their set (wlplan's).
+WL_HASHES = ("multiset", "set")
+DEFAULT_HASH = "multiset"
 
 _M1 = U64(0xBF58476D1CE4E5B9)
 _M2 = U64(0x94D049BB133111EB)
@@ -66,22 +73,42 @@ def _segments(dst: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray, np
     return order, receivers, starts
 
 
-def wl_colours(g: GraphBatch, iterations: int) -> list[np.ndarray]:
-    """The node colours of iterations 0..``iterations``."""
+def wl_colours(g: GraphBatch, iterations: int, hash: str = DEFAULT_HASH) -> list[np.ndarray]:
+    """The node colours of iterations 0..``iterations`` (``hash``: of each node's messages'
+    multiset or set, :data:`WL_HASHES`)."""
+    if hash not in WL_HASHES:
+        raise LearnError(f"unknown WL hash {hash!r}", f"use one of {WL_HASHES}")
     colours = [g.colour]
     if iterations <= 0:
         return colours
     order, receivers, starts = _segments(g.dst, g.n_nodes)
-    src, label = g.src[order], g.label[order]
+    src, label, dst = g.src[order], g.label[order], g.dst[order]
     c = g.colour
     for _ in range(iterations):
         agg = np.zeros(g.n_nodes, dtype=U64)
         if len(src):
-            agg[receivers] = np.add.reduceat(mix(c[src] ^ label), starts)
+            msg = mix(c[src] ^ label)
+            if hash == "set":
+                agg = _set_sums(dst, msg, g.n_nodes)
+            else:
+                agg[receivers] = np.add.reduceat(msg, starts)
         with np.errstate(over="ignore"):
             c = mix(c * _GOLDEN + agg)
         colours.append(c)
     return colours
+
+
+def _set_sums(dst: np.ndarray, msg: np.ndarray, n_nodes: int) -> np.ndarray:
+    """Per node, the wrapping sum of its *distinct* messages (each counted once)."""
+    order = np.lexsort((msg, dst))
+    d, m = dst[order], msg[order]
+    first = np.ones(len(d), dtype=bool)
+    first[1:] = (d[1:] != d[:-1]) | (m[1:] != m[:-1])
+    d, m = d[first], m[first]
+    receivers, starts = np.unique(d, return_index=True)
+    agg = np.zeros(n_nodes, dtype=U64)
+    agg[receivers] = np.add.reduceat(m, starts)
+    return agg
 
 
 def pattern_tokens(g: GraphBatch) -> tuple[np.ndarray, np.ndarray]:
@@ -109,11 +136,13 @@ def pattern_tokens(g: GraphBatch) -> tuple[np.ndarray, np.ndarray]:
     return g.graph[atom[first]], pair
 
 
-def colour_occurrences(g: GraphBatch, kind: str, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+def colour_occurrences(
+    g: GraphBatch, kind: str, iterations: int, hash: str = DEFAULT_HASH
+) -> tuple[np.ndarray, np.ndarray]:
     """(graph, colour) for every counted colour occurrence of the feature family."""
     keep = g.counted()
     if kind == "WL":
-        cs = wl_colours(g, iterations)
+        cs = wl_colours(g, iterations, hash)
         graphs = np.concatenate([g.graph[keep]] * len(cs))
         return graphs, np.concatenate([c[keep] for c in cs])
     if kind == "PC":
@@ -124,30 +153,38 @@ def colour_occurrences(g: GraphBatch, kind: str, iterations: int) -> tuple[np.nd
 
 @dataclass(frozen=True)
 class LiftedSpace:
-    """The columns of a lifted model: one per colour in ``vocabulary`` (sorted uint64)."""
+    """The columns of a lifted model: one per colour in ``vocabulary`` (sorted uint64);
+    ``hash``: how WL's iterations hash the messages (PC ignores it)."""
 
     kind: str  # "WL" or "PC"
     iterations: int
     vocabulary: np.ndarray
+    hash: str = DEFAULT_HASH
 
     @property
     def n_features(self) -> int:
         return len(self.vocabulary)
 
     @classmethod
-    def from_graphs(cls, kind: str, g: GraphBatch, iterations: int) -> LiftedSpace:
-        _, colours = colour_occurrences(g, kind, iterations)
-        return cls(kind, iterations, np.unique(colours))
+    def from_graphs(
+        cls, kind: str, g: GraphBatch, iterations: int, hash: str = DEFAULT_HASH
+    ) -> LiftedSpace:
+        _, colours = colour_occurrences(g, kind, iterations, hash)
+        return cls(kind, iterations, np.unique(colours), hash)
 
     @classmethod
     def from_records(
-        cls, kind: str, records: Sequence[StateRecord], iterations: int = DEFAULT_ITERATIONS
+        cls,
+        kind: str,
+        records: Sequence[StateRecord],
+        iterations: int = DEFAULT_ITERATIONS,
+        hash: str = DEFAULT_HASH,
     ) -> LiftedSpace:
-        return cls.from_graphs(kind, record_graphs(records), iterations)
+        return cls.from_graphs(kind, record_graphs(records), iterations, hash)
 
     def columns(self, g: GraphBatch) -> tuple[np.ndarray, np.ndarray]:
         """(graph, column) of every occurrence of a known colour."""
-        graphs, colours = colour_occurrences(g, self.kind, self.iterations)
+        graphs, colours = colour_occurrences(g, self.kind, self.iterations, self.hash)
         if not len(self.vocabulary):
             return graphs[:0], graphs[:0]
         pos = np.searchsorted(self.vocabulary, colours)

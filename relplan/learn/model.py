@@ -17,6 +17,7 @@ import hashlib
 import json
 import zipfile
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import (
@@ -94,12 +95,16 @@ class ModelMeta(BaseModel):
     iterations: int | None = Field(default=None, ge=0)
     colours: list[str] | None = None
     signature: SignatureInfo | None = None
+    # WL: how its iterations hash a node's messages ("set" or "multiset"); absent in the
+    # files of a relplan that had only the multiset hash, and in multiset models' (the
+    # default: their bytes are unchanged)
+    wl_hash: Literal["multiset", "set"] | None = None
 
     @model_serializer(mode="wrap")
     def _omit_unlifted(self, handler: SerializerFunctionWrapHandler) -> dict[str, object]:
         # the fields of lifted models are left out of the others' files (unchanged bytes)
         data: dict[str, object] = handler(self)
-        for key in ("iterations", "colours", "signature"):
+        for key in ("iterations", "colours", "signature", "wl_hash"):
             if data.get(key) is None:
                 data.pop(key, None)
         return data
@@ -161,6 +166,7 @@ class RidgeModel:
             iterations=space.iterations if lifted else None,
             colours=[f"{int(c):016x}" for c in space.vocabulary] if lifted else None,
             signature=signature,
+            wl_hash="set" if lifted and kind is FeatureKind.WL and space.hash == "set" else None,
         )
         return cls(meta, coef)
 
@@ -178,7 +184,9 @@ def space_of(meta: ModelMeta) -> FeatureSpace | LiftedSpace:
     """The feature space a model's metadata defines (checked by :func:`load_model`)."""
     if meta.kind.lifted:
         colours = np.array([int(c, 16) for c in meta.colours or ()], dtype=np.uint64)
-        return LiftedSpace(meta.kind.value, int(meta.iterations or 0), colours)
+        return LiftedSpace(
+            meta.kind.value, int(meta.iterations or 0), colours, meta.wl_hash or "multiset"
+        )
     return FeatureSpace(meta.kind, tuple(meta.facts), tuple(meta.actions))
 
 
@@ -266,7 +274,7 @@ def load_model(path: Path | str) -> RidgeModel:
             )
     if meta.kind.lifted:
         _check_lifted(meta, js)
-    elif meta.colours is not None or meta.iterations is not None:
+    elif meta.colours is not None or meta.iterations is not None or meta.wl_hash is not None:
         raise LearnError(
             f"{js}: a {meta.kind.value} model has no colours or iterations (those are WL's)",
             "the file was edited; fit the model again",
@@ -312,6 +320,11 @@ def _check_lifted(meta: ModelMeta, js: Path) -> None:
                 f"{js}: colour {c!r} is not 16 lower-case hex digits",
                 "the file was edited; fit the model again",
             )
+    if meta.wl_hash is not None and meta.kind is not FeatureKind.WL:
+        raise LearnError(
+            f"{js}: a {meta.kind.value} model has no 'wl_hash' (that is WL's)",
+            "the file was edited; fit the model again",
+        )
     if meta.colours != sorted(set(meta.colours)):
         raise LearnError(
             f"{js}: the colours are not sorted and distinct, so the columns are ambiguous",

@@ -9,10 +9,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from relplan.ground.task import WAIT_NAME
-from relplan.learn.dataset import DECISION_PREFIX, Dataset
+from relplan.learn.dataset import DECISION_PREFIX, Dataset, StateRecord
 from relplan.learn.errors import LearnError
 from relplan.learn.features import Design, FeatureKind, FeatureSpace
-from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace
+from relplan.learn.lifted import DEFAULT_HASH, DEFAULT_ITERATIONS, LiftedSpace
 from relplan.learn.model import RidgeModel, SignatureInfo, TrainingInfo
 from relplan.learn.noise import NoiseFloor, noise_floor
 from relplan.learn.ridge import DEFAULT_FOLDS, DEFAULT_LAMBDAS, FitResult, fit_ridge
@@ -42,6 +42,7 @@ def fit_model(
     seed: int = 0,
     drop_unreached: bool = False,
     iterations: int = DEFAULT_ITERATIONS,
+    wl_hash: str = DEFAULT_HASH,
 ) -> TrainResult:
     """Fit ``kind`` on ``train`` (λ by ``folds``-fold CV unless ``lam`` is given).
 
@@ -65,7 +66,7 @@ def fit_model(
         )
     space: FeatureSpace | LiftedSpace
     if kind.lifted:
-        space = LiftedSpace.from_records(kind.value, train.records, iterations)
+        space = LiftedSpace.from_records(kind.value, train.records, iterations, wl_hash)
     else:
         space = FeatureSpace.from_records(kind, train.records)
     if kind.actions and not space.actions:
@@ -87,7 +88,7 @@ def fit_model(
         lambdas=lambdas,
         lam=lam,
         k=folds,
-        groups=d_train.groups,
+        groups=cv_groups(train.records, d_train.groups, folds) if kind.lifted else d_train.groups,
         X_test=None if d_test is None else d_test.X,
         y_test=None if d_test is None else d_test.y,
         rng=np.random.default_rng(seed),
@@ -141,6 +142,27 @@ def fit_model(
         except LearnError:  # no comparable twins, or (dropping) no counts to drop by
             floor = None
     return TrainResult(model, fit, space, d_train, d_test, floor)
+
+
+def episode_groups(records: Sequence[StateRecord], rows: np.ndarray) -> np.ndarray:
+    """One group per (instance, episode) for the records ``rows``: the CV folds of a lifted
+    fit hold out whole episodes. The states of one episode are near-copies of each other
+    (one object moved), so folds by state let the CV choose a λ that interpolates: on the
+    delivery data collected with thts, λ = 1e-6 over 19,389 colours and 681 rows (χ_cv
+    0.06), a fit that rates unseen states by their nearest neighbour."""
+    keys: dict[tuple[str | None, int], int] = {}
+    out = np.empty(len(rows), dtype=np.int64)
+    for i, ri in enumerate(rows):
+        r = records[int(ri)]
+        out[i] = keys.setdefault((r.instance or r.problem, r.episode), len(keys))
+    return out
+
+
+def cv_groups(records: Sequence[StateRecord], rows: np.ndarray, folds: int) -> np.ndarray:
+    """The CV groups of a lifted fit: its episodes (:func:`episode_groups`), or its states
+    when the data hold fewer episodes than folds (one episode cannot be split in two)."""
+    groups = episode_groups(records, rows)
+    return groups if len(np.unique(groups)) >= folds else rows
 
 
 def _check_lifted_data(train: Dataset, test: Dataset | None) -> None:

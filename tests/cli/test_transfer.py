@@ -127,3 +127,30 @@ def test_a_learned_value_is_read_after_random_decisions_in_the_tree_search(
     r = invoke("run", small, "--heuristic", "hadd", "-n", "5", "-e", "1")  # not learned
     assert r.exit_code == 0, r.output
     assert seen[-1] == {"planner": "thts", "depth": 0, "init": "heuristic"}
+
+
+def test_collect_with_the_default_planner_and_fit_the_set_hash(tmp_path: Path) -> None:
+    """`collect --planner thts` records the tree's Q per action (the targets); `fit --hash
+    set` writes a set-hash WL model that `run` loads; bad values are refused clearly."""
+    small = write_family(tmp_path, (3, 3), (3, 4))
+    data = tmp_path / "d.jsonl"
+    r = invoke("collect", *small, "-o", str(data), "--planner", "thts", "-n", "20", "-e", "1", "-q")
+    assert r.exit_code == 0, r.output
+    live = [r for r in read_dataset(data).records if r.actions]
+    assert live and all(a.q is not None for r in live for a in r.actions)
+    assert sum(a.rollouts for a in live[0].actions) <= 20  # -n: the tree's trials
+    m = tmp_path / "m"
+    r = invoke("fit", str(data), "--features", "WL", "--hash", "set", "-o", str(m))
+    assert r.exit_code == 0, r.output
+    assert "(set hash)" in r.output
+    (big,) = write_family(tmp_path, (4, 4))
+    r = invoke("run", big, "--heuristic", "ridge-WL", "--model", str(m), "-n", "5", "-e", "1")
+    assert r.exit_code == 0, r.output
+    for args, expect in (
+        (["collect", small[0], "-o", str(data), "--planner", "uct"], "collect runs mc or thts"),
+        (["collect", small[0], "-o", str(data), "--planner", "thts", "--twin"], "--twin is an mc"),
+        (["fit", str(data), "-f", "WL", "--hash", "bag", "-o", str(m)], "not a WL hash"),
+    ):
+        r = invoke(*args)
+        assert r.exit_code == 1 and expect in r.output, (args, r.output)
+        assert "Traceback" not in r.output

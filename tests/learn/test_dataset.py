@@ -201,3 +201,21 @@ def test_success_counts_are_written_by_collect_and_omitted_when_unknown(
     assert any(c > 0 for c in counts) and any(c == 0 for c in counts)
     bare = ActionRecord(action="WAIT", best=1.0, mean=1.0, rollouts=2)
     assert "successes" not in bare.model_dump_json()  # unknown: left out, as before
+
+
+def test_a_planners_q_is_the_target_and_is_left_out_when_absent() -> None:
+    """Records of a tree search carry its Q per action; the V target is then the best Q
+    (an expectation over outcomes), not the best rollout return; mc records have none."""
+    acts = [
+        ActionRecord(action="risky", best=97.0, mean=20.0, rollouts=8, q=15.6),
+        ActionRecord(action="safe", best=94.0, mean=93.5, rollouts=21, q=94.0),
+        ActionRecord(action="untried", best=None, mean=None, rollouts=0, q=10.0),
+    ]
+    rec = StateRecord(domain="d", domain_hash="00", episode=0, step=0, facts=[], actions=acts)
+    assert rec.value() == 94.0
+    without = [a.model_copy(update={"q": None}) for a in acts]
+    assert rec.model_copy(update={"actions": without}).value() == 97.0
+    assert '"q"' not in without[0].model_dump_json()
+    assert StateRecord.model_validate_json(rec.model_dump_json()) == rec
+    with pytest.raises(ValueError, match="finite"):
+        ActionRecord(action="a", best=1.0, mean=1.0, rollouts=1, q=float("inf"))

@@ -24,7 +24,7 @@ from relplan.learn.lifted import LiftedSpace, wl_colours
 from relplan.learn.lifted_heuristic import LiftedRidgeHeuristic, check_signature
 from relplan.learn.model import RidgeModel, load_model, save_model
 from relplan.learn.state_graph import TaskGraphs, graphs_from_records
-from relplan.learn.train import fit_model
+from relplan.learn.train import episode_groups, fit_model
 from relplan.plan.protocol import make_simulator_for, uniform_choice
 from relplan.sim.batch import BatchState
 
@@ -306,3 +306,70 @@ def test_a_dead_end_the_relaxation_proves_is_worth_a_dead_end() -> None:
     o = big.options
     assert v[0] == -o.dead_end_cost - o.step_cost * o.horizon
     assert -50 < v[1] <= 99.0
+
+
+def test_set_hash_sees_which_neighbour_colours_not_how_many(tmp_path: Path) -> None:
+    """With the set hash a node's colour says which (label, colour) messages it gets, not
+    how many: a part grasped by one arm and by two look alike after one iteration (the
+    graphs have the same colours, in other numbers); the multiset hash tells them apart.
+    The model file keeps the hash, and a load predicts what the fitted model does."""
+    task = toolbox(3, 3)
+    bs = BatchState.empty(2, task.n_facts)
+    for row, facts in enumerate(
+        (["(grasped A1 Handle)"], ["(grasped A1 Handle)", "(grasped A2 Handle)"])
+    ):
+        for f in facts:
+            bs.facts[row, task.fact_index[f]] = True
+    g = TaskGraphs(task).batch(bs)
+
+    def colour_sets(wl_hash: str) -> list[set[int]]:
+        c1 = wl_colours(g, 1, wl_hash)[1]
+        return [{int(c) for c in c1[g.graph == row]} for row in (0, 1)]
+
+    one, two = colour_sets("set")
+    assert one == two
+    one, two = colour_sets("multiset")
+    assert one != two and len(two - one) == 1  # the Handle grasped twice
+    with pytest.raises(LearnError, match="unknown WL hash"):
+        wl_colours(g, 1, "bag")
+
+    states = random_states(task, n=10, steps=6)
+    ds = Dataset(path="mem", records=records_of(task, states, np.linspace(0, 30, len(states))))
+    fits = {h: fit_model(ds, FeatureKind.WL, lam=0.1, wl_hash=h).model for h in ("multiset", "set")}
+    assert not np.array_equal(fits["set"].space.vocabulary, fits["multiset"].space.vocabulary)
+    applicable = np.ones((len(states), task.n_decisions), dtype=bool)
+    for h, model in fits.items():
+        _, js = save_model(model, tmp_path / h)
+        assert json.loads(js.read_text()).get("wl_hash") == (None if h == "multiset" else h)
+        again = load_model(tmp_path / h)
+        assert again.space.hash == h
+        np.testing.assert_allclose(
+            LiftedRidgeHeuristic(again, task).state_values(states, applicable),
+            LiftedRidgeHeuristic(model, task).state_values(states, applicable),
+        )
+    # a PC model has no WL hash: an edited file that says otherwise is refused
+    pc = fit_model(ds, FeatureKind.PC, lam=0.1).model
+    _, js = save_model(pc, tmp_path / "pc")
+    meta = json.loads(js.read_text())
+    js.write_text(json.dumps({**meta, "wl_hash": "set"}))
+    with pytest.raises(LearnError, match="has no 'wl_hash'"):
+        load_model(tmp_path / "pc")
+
+
+def test_cross_validation_holds_out_whole_episodes() -> None:
+    """A lifted fit's CV folds keep each (instance, episode) together. Here every episode
+    repeats one random state five times with a noise target: held out by state, each row's
+    copies are in the training folds and the CV picks a λ that fits the noise (10 here);
+    held out by episode, the noise cannot be learnt and the CV picks the largest λ."""
+    task = toolbox(3, 3)
+    states = random_states(task, n=30, steps=1, seed=5)
+    noise = np.random.default_rng(2).normal(50, 10, len(states))
+    recs = []
+    for b, rec in enumerate(records_of(task, states, noise)):
+        recs += [rec.model_copy(update={"episode": b, "step": s}) for s in range(5)]
+    model = fit_model(Dataset(path="mem", records=recs), FeatureKind.WL).model
+    assert model.meta.lam == 100.0
+    groups = episode_groups(recs, np.arange(len(recs)))
+    assert len(set(groups.tolist())) == len(states)
+    other = [r.model_copy(update={"instance": "other"}) for r in recs[:5]]
+    assert episode_groups(recs[:5] + other, np.arange(10)).tolist() == [0] * 5 + [1] * 5
