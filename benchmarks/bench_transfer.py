@@ -305,10 +305,13 @@ def setting(args: argparse.Namespace) -> str:
     )
 
 
-def data_tag(args: argparse.Namespace) -> str:
-    """What sets the models apart from the default recipe's (mc data, the default hash)."""
+def data_tag(args: argparse.Namespace, *, with_hash: bool = True) -> str:
+    """What sets the data (and, ``with_hash``, the models) apart from the default recipe's
+    (mc on the family's training sizes, the default hash)."""
     tag = "" if args.train_planner == "mc" else f"-train-{args.train_planner}"
-    return tag + ("" if args.hash == DEFAULT_HASH else f"-{args.hash}")
+    if args.train_sizes:
+        tag += "-" + args.train_sizes.replace(",", "-")
+    return tag + ("" if args.hash == DEFAULT_HASH or not with_hash else f"-{args.hash}")
 
 
 def stem_of(args: argparse.Namespace) -> str:
@@ -348,6 +351,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--max-states", type=int, default=200_000)
     p.add_argument("--only", default=None, help="comma-separated test sizes (e.g. 5x5,6x6)")
+    p.add_argument(
+        "--train-sizes",
+        default=None,
+        help="comma-separated training sizes instead of the family's (e.g. 2x6x2,4x12x4)",
+    )
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "results-data" / "transfer")
     p.add_argument("--figure", type=Path, default=None)
     p.add_argument(
@@ -369,12 +377,10 @@ def main(argv: list[str] | None = None) -> int:
     module, train_sizes, test_sizes, size_label = FAMILIES[args.family]
     if args.only:
         test_sizes = [s for s in test_sizes if label(s) in args.only.split(",")]
+    if args.train_sizes:
+        train_sizes = [tuple(int(x) for x in s.split("x")) for s in args.train_sizes.split(",")]
     args.out.mkdir(parents=True, exist_ok=True)
-    data = args.out / (
-        f"train-{args.family}.jsonl"
-        if args.train_planner == "mc"
-        else f"train-{args.family}-{args.train_planner}.jsonl"
-    )
+    data = args.out / f"train-{args.family}{data_tag(args, with_hash=False)}.jsonl"
     t0 = time.perf_counter()
     if not data.exists():
         stats = collect_training(module, train_sizes, data, args)
