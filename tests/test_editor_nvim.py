@@ -17,6 +17,25 @@ ROOT = Path(__file__).resolve().parents[1]
 NVIM = shutil.which("nvim")
 
 
+def _nvim(
+    file: Path, server: str, script: Path, out: Path, env: dict[str, str], timeout: int
+) -> dict:
+    """Open ``file`` in headless Neovim with editors/nvim/relplan.lua, the language server
+    command ``server`` (a Lua table), run ``script``; the JSON it wrote to ``out``."""
+    assert NVIM is not None
+    proc = subprocess.run(
+        [NVIM, "--headless", "-u", str(ROOT / "editors" / "nvim" / "relplan.lua")]
+        + ["--cmd", f"lua vim.g.relplan_cmd = {server}", str(file), "-c", f"luafile {script}"],
+        env={**os.environ, "RELPLAN_NVIM_OUT": str(out), **env},
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=file.parent,
+    )
+    assert out.exists(), (proc.stdout, proc.stderr)
+    return json.loads(out.read_text())
+
+
 @pytest.mark.skipif(NVIM is None, reason="Neovim is not installed")
 def test_neovim_shows_the_diagnostic_and_answers_hover(tmp_path: Path) -> None:
     text = (ROOT / "domains" / "toolbox.rules").read_text()
@@ -30,19 +49,14 @@ def test_neovim_shows_the_diagnostic_and_answers_hover(tmp_path: Path) -> None:
     col = at - (bad.rfind("\n", 0, at) + 1)
     out = tmp_path / "out.json"
     cmd = "{" + ", ".join(json.dumps(c) for c in server_command()) + "}"
-    assert NVIM is not None
-    proc = subprocess.run(
-        [NVIM, "--headless", "-u", str(ROOT / "editors" / "nvim" / "relplan.lua")]
-        + ["--cmd", f"lua vim.g.relplan_cmd = {cmd}", str(f)]
-        + ["-c", f"luafile {ROOT / 'editors' / 'nvim' / 'check.lua'}"],
-        env={**os.environ, "RELPLAN_NVIM_OUT": str(out), "RELPLAN_NVIM_HOVER": f"{line}:{col}"},
-        capture_output=True,
-        text=True,
+    seen = _nvim(
+        f,
+        cmd,
+        ROOT / "editors" / "nvim" / "check.lua",
+        out,
+        {"RELPLAN_NVIM_HOVER": f"{line}:{col}"},
         timeout=180,
-        cwd=tmp_path,
     )
-    assert out.exists(), (proc.stdout, proc.stderr)
-    seen = json.loads(out.read_text())
     assert seen["waited"], seen
     (d,) = [d for d in seen["diagnostics"] if d["code"] == "RP105"]
     at = bad.index("(free X X)")
@@ -84,20 +98,7 @@ f:close()
 vim.cmd("qa!")
 """
     )
-    assert NVIM is not None
-    proc = subprocess.run(
-        [NVIM, "--headless", "-u", str(ROOT / "editors" / "nvim" / "relplan.lua")]
-        + ["--cmd", "lua vim.g.relplan_cmd = {'true'}", str(f), "-c", f"luafile {script}"],
-        env={
-            **os.environ,
-            "RELPLAN_NVIM_OUT": str(out),
-            "RELPLAN_FAMILIES": json.dumps(list(FAMILIES)),
-        },
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
+    groups = _nvim(
+        f, "{'true'}", script, out, {"RELPLAN_FAMILIES": json.dumps(list(FAMILIES))}, timeout=120
     )
-    assert out.exists(), (proc.stdout, proc.stderr)
-    groups = json.loads(out.read_text())
     assert groups == {**{name: "rulesFamily" for name in FAMILIES}, "p": "rulesProbabilities"}
