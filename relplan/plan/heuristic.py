@@ -149,6 +149,14 @@ def make_heuristic(name: str, request: HeuristicRequest) -> Heuristic:
     return heuristic
 
 
+def risk_included(heuristic: object) -> bool:
+    """The heuristic's values already weigh how the activities running in a state will end
+    (its ``risk_included`` attribute; an exact value does): the tree search's risk term
+    (:mod:`relplan.plan.thts.risk`) would count that risk twice. Estimates of the state as
+    it stands (a relaxation, a learned model) leave it out: False."""
+    return bool(getattr(heuristic, "risk_included", False))
+
+
 def masked_max(values: np.ndarray, applicable: np.ndarray) -> np.ndarray:
     """Row-wise max of ``values`` over applicable columns; 0 for rows with none."""
     masked = np.where(applicable, values, -np.inf)
@@ -181,6 +189,8 @@ class ExactHeuristic:
     """
 
     kind: Literal["state", "action"] = "action"
+    # V*(s) is the expectation over how the running activities end: thts adds no risk term
+    risk_included = True
 
     def __init__(self, task: GroundTask, solution: object, name: str = "exact"):
         self.name = name

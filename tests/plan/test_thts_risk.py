@@ -8,16 +8,17 @@ import dataclasses
 
 import numpy as np
 import pytest
-from testsupport import SHORTCUT, task_from_text
+from testsupport import SHORTCUT, Optimist, task_from_text
 
 from relplan.plan.determinise import without_risky_outcomes
-from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+from relplan.plan.episode import run_episodes
+from relplan.plan.heuristic import HeuristicRequest, make_heuristic, risk_included
 from relplan.plan.protocol import make_simulator_for
 from relplan.plan.relaxation import compile_relaxed, h_add_one
 from relplan.plan.relaxed_heuristic import value_of
 from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.thts.backup import chance_value
-from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
 from relplan.plan.thts.risk import dead_masses
 from relplan.plan.thts.select import MAXUCT
 from relplan.sim import step as ST
@@ -184,14 +185,74 @@ def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
     assert chance_value(tree, root, j, 1.0, MAXUCT) == pytest.approx(tree.c_q[j])
 
 
-def test_the_risk_is_off_unless_asked_and_needs_a_relaxation_heuristic():
+def test_the_risk_is_off_unless_asked_and_not_added_to_an_exact_value():
     task, planner = _planner(RISKY, "risky.rules")
     assert not planner.values_risk
     _, asked = _planner(RISKY, "risky.rules", risk=True)
     assert asked.values_risk
-    # a Python heuristic's values are taken as they are: nothing to weigh
+    # a Python heuristic (a learned model, say) gets the risk too
     opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct", risk=True)
-    assert not THTSPlanner(task, opts, _Values(planner_h(task))).values_risk
+    assert THTSPlanner(task, opts, _Values(planner_h(task))).values_risk
+    assert not THTSPlanner(task, dataclasses.replace(opts, risk=False), Optimist()).values_risk
+    # an exact value already is the expectation over the activities' ends
+    exact = make_heuristic("exact", HeuristicRequest(task=task))
+    assert risk_included(exact)
+    assert not THTSPlanner(task, opts, exact).values_risk
+
+
+# -- a Python heuristic's values (learned models): the same risk, through learned_terms --
+
+
+def _python(text, name, h=None, **kw):
+    task = task_from_text(text, name)
+    opts = THTSOptions(rollouts=kw.pop("rollouts", 1), init="heuristic", backup="maxuct", **kw)
+    return task, THTSPlanner(task, opts, h if h is not None else Optimist())
+
+
+def _terms(planner, w, t, steps=1):
+    f = np.zeros(planner.st.n_facts, dtype=bool)
+    return learned_terms(planner.rx, planner.st, w, t, f, np.zeros(f.size), steps)
+
+
+def test_a_learned_value_is_blended_with_the_dead_end_mass():
+    # start_risky ends in a declared dead end with q = 0.4: V = 0.6 V̂ + 0.4 (-1 - 100)
+    task, planner = _python(RISKY, "risky.rules", risk=True, init_ends=False)
+    dead, base, mult = _terms(planner, *_after(task, planner, "start_risky R1 A"))
+    assert (dead, base, mult) == (False, pytest.approx(0.4 * -101.0), pytest.approx(0.6))
+    # two risks at once (0.4 and 0.5, independent): P_ok = 0.3
+    both = _after(task, planner, "start_risky R1 A", "start_slow R2 B")
+    assert _terms(planner, *both) == (False, pytest.approx(0.7 * -101.0), pytest.approx(0.3))
+    assert _terms(planner, *_after(task, planner, "start_safe R1 A")) == (False, 0.0, 1.0)
+    # in the tree: Q0(s, a) = r + γ (P_ok V̂(s') + (1 - P_ok) V_dead), V̂ = 100 (Optimist)
+    start = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    planner.plan(start, np.random.default_rng(0))
+    init = _root_init(planner)
+    index = task.decision_index
+    assert init[index("start_safe R1 A")] == pytest.approx(-1.0 + 100.0)
+    assert init[index("start_risky R1 A")] == pytest.approx(-1.0 + 0.6 * 100.0 + 0.4 * -101.0)
+    assert init[index("start_slow R2 B")] == pytest.approx(-1.0 + 0.5 * 100.0 + 0.5 * -101.0)
+    # without the risk the learned value is taken as it is: every start looks the same
+    blind = THTSPlanner(task, dataclasses.replace(planner.options, risk=False), Optimist())
+    blind.plan(start, np.random.default_rng(0))
+    assert list(_root_init(blind).values()) == pytest.approx([99.0] * len(init))
+
+
+def test_a_learned_heuristic_gets_h_max_dead_end_labels():
+    # undeclared: a broken item can never be started again; h_max proves the goal gone
+    task, planner = _python(UNDECLARED, "undeclared.rules", risk=True)
+    vp = planner.rx.params
+    v_inf = value_of(vp, np.inf, 0.0, 2)
+    w, t = _after(task, planner, "start_risky R1 A")
+    dead, base, mult = _terms(planner, w, t)
+    # the WAIT that reveals the break pays its step, then the proven dead end's value
+    assert (dead, mult) == (False, pytest.approx(0.6))
+    assert base == pytest.approx(0.4 * (-1.0 + value_of(vp, np.inf, 0.0, 2)))
+    # a state with B broken (and nothing running): h_max proves it dead, V̂ is not asked
+    broken = _after(task, planner)[0].copy()
+    f = task.facts.index("(broken B)")
+    broken[f >> 6] |= np.uint64(1) << np.uint64(f & 63)
+    assert _terms(planner, broken, t * 0.0, 2) == (True, pytest.approx(v_inf), 0.0)
+    assert v_inf < -100.0
 
 
 class _Values:
@@ -205,3 +266,27 @@ class _Values:
 
     def action_values(self, bs, applicable):
         raise NotImplementedError
+
+
+# three items, each done by a safe activity in two stages or a one-stage shortcut that
+# breaks it (a dead end) with 0.2 when it ends: the risk a value of the state as it stands
+# (a relaxation's, a learned model's) does not see
+THREE = (
+    SHORTCUT.replace("A, B : item", "A, B, C : item")
+    .replace("p=[.6 .4]", "p=[.8 .2]")
+    .replace("goal { (done A) (done B) }", "goal { (done A) (done B) (done C) }")
+)
+
+
+def test_a_learned_heuristic_with_the_risk_avoids_the_trap():
+    # h_add behind the Python protocol stands for a learned V̂: it values the shortcut's
+    # lucky end. With the risk weighed the planner takes the safe way every time; without
+    # it, it walks into the trap (22/30 on these seeds)
+    task = task_from_text(THREE, "three.rules")
+    h = _Values(planner_h(task))
+    runs = {}
+    for risk in (True, False):
+        opts = THTSOptions(rollouts=60, init="heuristic", backup="maxuct", depth=0, risk=risk)
+        runs[risk] = run_episodes(task, THTSPlanner(task, opts, h), 30, seed=0)
+    assert runs[True].success_rate == 1.0
+    assert runs[False].dead_ends >= 4

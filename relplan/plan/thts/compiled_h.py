@@ -98,6 +98,36 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     )
 
 
+def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
+    """For a heuristic the search cannot compile (its values come from Python once per
+    wave; ``code`` -1): the relaxation the risk needs alongside it, h_max with not-facts
+    compiled (the dead ends of running activities' ends, and new nodes' dead-end labels:
+    ``risk.proven``), the risk tables (``risk.on`` where some activity's end fires a rule)
+    and the task's value parameters (a proven dead end's value). :func:`learned_terms`
+    reads it where the search queues a state for the Python heuristic."""
+    h = RelaxedHeuristic(task, "hmax")  # negative preconditions compiled (h_max's default)
+    t = h.dead_tables
+    sc = new_scratch(t)
+    no = np.array([False])
+    return Relaxed(
+        t,
+        sc,
+        t,
+        sc,
+        t,
+        sc,
+        no,
+        h.params,
+        np.array([-1]),
+        no.copy(),
+        risk_tables(st, on=True),
+        t,
+        sc,
+        t,
+        sc,
+    )
+
+
 @lru_cache(maxsize=1)
 def _stand_in() -> tuple[RelaxedTables, ValueParams]:
     from relplan.ground import ground
@@ -169,12 +199,46 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
             h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
     v = value_of(rx.params, h, h_time, steps)
     if rx.risk.on[0] and np.isfinite(h):
-        ok, declared, proven, wait = dead_masses(
-            rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
-        )
+        ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
         if ok < 1.0:
-            v = ok * v + (1.0 - ok) * _dead_value(rx, st, declared, proven, wait, steps)
+            v = ok * v + (1.0 - ok) * v_dead
     return v, np.isinf(h)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(P_ok, V_dead) of the state: the chance that no running activity ends in a dead end
+    and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
+    ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
+    ok, declared, proven, wait = dead_masses(
+        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
+    )
+    if ok < 1.0:
+        return ok, _dead_value(rx, st, declared, proven, wait, steps)
+    return 1.0, 0.0
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
+    (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
+    (``rx.risk.on``: :func:`risk_only`'s relaxation) a state h_max proves dead is
+    ``dead`` with the dead-end value as ``base`` (``V̂`` not asked for), and otherwise the
+    risk of its running activities is weighed as for a relaxation's value::
+
+        V = P_ok · V̂ + (1 - P_ok) · V_dead
+
+    Without :func:`risk_only`'s relaxation (``risk.proven`` False: :func:`no_relaxed`):
+    (False, 0, 1), ``V̂`` as it is."""
+    if not rx.risk.proven[0]:
+        return False, 0.0, 1.0
+    unpack(st, words, timers, facts, ftimers)
+    if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, np.int64(H_MAX))):
+        return True, value_of(rx.params, np.inf, 0.0, steps), 0.0
+    if not rx.risk.on[0]:
+        return False, 0.0, 1.0
+    ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
+    return False, (1.0 - ok) * v_dead, ok
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")

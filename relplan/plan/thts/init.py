@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
 from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.jit import njit
@@ -108,7 +108,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
         total = 0.0
         k = 0
         q = 0.0  # a WAIT's known dead-end mass (backup.chance_value), its samples' rest
-        if a == 0 and st.has_wait and rx.code[0] >= 0:
+        if a == 0 and st.has_wait and (rx.code[0] >= 0 or rx.risk.on[0]):
             q, vd, _ = wait_risk(
                 rx,
                 st,
@@ -123,6 +123,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
             tree.c_dead_v[j] = vd
         rest = 0.0
         k_rest = 0
+        k_queued = 0  # samples queued for the Python heuristic (none of them dead ends)
         for m in range(samples):
             seen_steps[m] = -1
         while k < samples:
@@ -187,8 +188,13 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                     rest += g + disc * hv
                     k_rest += 1
             elif flag == RUNNING:
-                t = tree.time[node] + elapsed
-                push_entry(wv, rw, rt, t, steps, last, KIND_INIT, j, g, disc)
+                dead, hb, hm = learned_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+                if dead:  # h_max proves it: the dead-end value, V̂ not asked
+                    total += g + disc * hb
+                else:
+                    t = tree.time[node] + elapsed
+                    push_entry(wv, rw, rt, t, steps, last, KIND_INIT, j, g + disc * hb, disc * hm)
+                    k_queued += 1
             else:
                 total += g
                 if flag != DEAD_END:
@@ -199,13 +205,21 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                 break
         tree.c_init_n[j] = init_visits
         tree.c_init[j] = total / k  # the queued samples add their share in finish_wave
-        if q > 0.0:
-            tree.c_init[j] = q * tree.c_dead_v[j] + (1.0 - q) * (
-                rest / k_rest if k_rest > 0 else tree.c_init[j]
-            )
-        for e in range(e0, wv.n_e[0]):
-            wv.e_base[e] /= k
-            wv.e_mult[e] /= k
+        if q > 0.0 and k_queued > 0:
+            # the WAIT's known part, and its live samples' mean, the queued ones included
+            share = (1.0 - q) / (k_rest + k_queued)
+            tree.c_init[j] = q * tree.c_dead_v[j] + share * rest
+            for e in range(e0, wv.n_e[0]):
+                wv.e_base[e] *= share
+                wv.e_mult[e] *= share
+        else:
+            if q > 0.0:
+                tree.c_init[j] = q * tree.c_dead_v[j] + (1.0 - q) * (
+                    rest / k_rest if k_rest > 0 else tree.c_init[j]
+                )
+            for e in range(e0, wv.n_e[0]):
+                wv.e_base[e] /= k
+                wv.e_mult[e] /= k
     if rx.code[0] >= 0:  # valued already: the node's value is its best decision's
         best = -np.inf
         for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):

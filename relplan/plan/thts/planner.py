@@ -15,11 +15,11 @@ import time
 import numpy as np
 
 from relplan.ground.task import GroundTask
-from relplan.plan.heuristic import Heuristic
+from relplan.plan.heuristic import Heuristic, risk_included
 from relplan.plan.mc import rollout_task
 from relplan.plan.protocol import Decision, argmax_ties, as_row, make_simulator_for
 from relplan.plan.thts import search as S
-from relplan.plan.thts.compiled_h import no_relaxed, relaxed_for
+from relplan.plan.thts.compiled_h import no_relaxed, relaxed_for, risk_only
 from relplan.plan.thts.options import THTSOptions
 from relplan.plan.thts.select import MAXUCT, MC
 from relplan.plan.thts.step import DEAD_END, STUCK, SUCCESS, TRUNCATED
@@ -66,12 +66,17 @@ class THTSPlanner:
         # labels); any other is asked, once per wave, where a value is wanted: truncated
         # leaves or initialisation
         rx = relaxed_for(heuristic, st, opts.risk)
-        self.rx = rx if rx is not None else no_relaxed()
-        # the risk of running activities is valued (a relaxation heuristic, activities with
-        # rules at their ends); a Python heuristic's values are taken as they are
-        self.values_risk = bool(self.rx.risk.on[0])
         wanted = opts.depth is not None or opts.init == "heuristic"
         self.heuristic = heuristic if (rx is None and wanted) else None
+        if rx is None and self.heuristic is not None and opts.risk and not risk_included(heuristic):
+            # a Python heuristic gets the same risk treatment: an h_max relaxation alongside
+            # it labels the dead ends it proves and weighs the running activities' risk into
+            # the values the heuristic gives (compiled_h.learned_terms)
+            rx = risk_only(task, st)
+        self.rx = rx if rx is not None else no_relaxed()
+        # the risk of running activities is valued (with risk on, activities with rules at
+        # their ends, and a heuristic whose values do not already include it)
+        self.values_risk = bool(self.rx.risk.on[0])
         self.gamma = float(task.options.discount)
         self.par = np.zeros(S.N_PAR)
         self.par[S.P_BACKUP] = MAXUCT if opts.backup == "maxuct" else MC

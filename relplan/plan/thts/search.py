@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.backup import backup_trial, loop_value
-from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
@@ -232,6 +232,12 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
                 wv.use_node[i] = False
                 wv.val[i] = hv
                 break
+        elif rx.risk.proven[0]:  # a Python heuristic's values: h_max's dead-end label
+            dead, hv, _ = learned_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+            if dead:
+                tree.solved[node] = True
+                tree.v[node] = hv
+                break
         if init:
             status = init_node(tree, st, node, wv, iv, ks, ends, key, sc, rx)
             if status != OK:
@@ -248,18 +254,24 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
         wv.use_node[i] = False
         wv.val[i] = g
         if rflag == RUNNING and par[P_HAS_H] > 0:
-            push_entry(
-                wv,
-                rw,
-                rt,
-                now + elapsed,
-                steps + taken,
-                a if last < 0 else last,
-                KIND_LEAF,
-                i,
-                g,
-                disc,
-            )
+            # V̂ where the rollout stopped, its running activities' risk weighed (or the
+            # dead-end value h_max proves there: nothing to ask)
+            dead, hb, hm = learned_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps + taken)
+            if dead:
+                wv.val[i] = g + disc * hb
+            else:
+                push_entry(
+                    wv,
+                    rw,
+                    rt,
+                    now + elapsed,
+                    steps + taken,
+                    a if last < 0 else last,
+                    KIND_LEAF,
+                    i,
+                    g + disc * hb,
+                    disc * hm,
+                )
         break
     wv.leaf[i] = node
     wv.path_len[i] = length
