@@ -149,7 +149,7 @@ def run(
     risk: bool | None = typer.Option(
         None,
         "--risk/--no-risk",
-        help="thts with a relaxation heuristic: value the chance that running activities "
+        help="thts with a heuristic: value the chance that running activities "
         "end in a dead end (docs/planners.md) [default: on for the default planner].",
         show_default=False,
     ),
@@ -275,7 +275,7 @@ def run(
             wave=wave,
             engine=engine.value,
         )
-        # the risk is valued only with a relaxation heuristic and activities to end
+        # the risk is valued with a heuristic that does not include it and activities to end
         risk = bool(getattr(the_planner, "values_risk", False))
         sim = make_simulator_for(task, engine.value)
         if time_limit is not None:
