@@ -48,7 +48,11 @@ from bench_transfer import FAMILIES, cpu_name, label, task_of  # noqa: E402
 from relplan.ground.task import GroundTask  # noqa: E402
 from relplan.learn.dataset import StateRecord, read_dataset  # noqa: E402
 from relplan.learn.features import value_rows  # noqa: E402
-from relplan.learn.lifted import DEFAULT_ITERATIONS, LiftedSpace  # noqa: E402
+from relplan.learn.lifted import (  # noqa: E402
+    DEFAULT_ITERATIONS,
+    WL_HASHES,
+    LiftedSpace,
+)
 from relplan.learn.ridge import chi, fit_ridge, predict  # noqa: E402
 from relplan.learn.state_graph import TaskGraphs, parse_atom, parse_decision  # noqa: E402
 from relplan.plan.protocol import make_simulator_for, uniform_choice  # noqa: E402
@@ -225,15 +229,19 @@ def main(argv: list[str] | None = None) -> int:
         "test": f"{len(te_keep)} states of {held}",
     }
     # -- χ on the same split --------------------------------------------------------------
-    space = LiftedSpace.from_records("WL", [train[i] for i in tr_keep], args.iterations)
+    spaces = {
+        h: LiftedSpace.from_records("WL", [train[i] for i in tr_keep], args.iterations, h)
+        for h in WL_HASHES
+    }
     chis = {
-        "relplan WL": fit_chi(
-            space.encode_records([train[i] for i in tr_keep]),
+        f"relplan WL ({h} hash)": fit_chi(
+            sp.encode_records([train[i] for i in tr_keep]),
             ytr,
-            space.encode_records([test[i] for i in te_keep]),
+            sp.encode_records([test[i] for i in te_keep]),
             yte,
             args.seed,
         )
+        for h, sp in spaces.items()
     }
     side = WlplanSide(tasks)
     for multiset in (False, True):
@@ -251,7 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     n = len(bs)
     graphs = TaskGraphs(task)
     repeat = 5
-    t_relplan = best_of(lambda: space.columns(graphs.batch(bs)), repeat)
+    t_hash = {
+        h: best_of(lambda sp=sp: sp.columns(graphs.batch(bs)), repeat) for h, sp in spaces.items()
+    }
     from relplan.learn.dataset import state_facts
 
     facts = [state_facts(task, bs.state(b)) for b in range(n)]
@@ -269,10 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     result["load_after"] = os.getloadavg()[0]
     result["speed"] = {
         "states": n,
-        "relplan WL (engine rows -> columns)": n / t_relplan,
+        **{f"relplan WL, {h} hash (engine rows -> columns)": n / t for h, t in t_hash.items()},
         "wlplan embed (dataset of State objects)": n / t_embed,
         "wlplan convert + embed": n / (t_embed + t_convert),
-        "ratio relplan / wlplan embed": t_embed / t_relplan,
+        **{f"ratio relplan {h} hash / wlplan embed": t_embed / t for h, t in t_hash.items()},
     }
     print(f"{args.family}: train {result['train']}; test {result['test']}")
     print(f"CPU: {result['cpu']}; wlplan {result['wlplan']}; {args.iterations} iterations")
