@@ -84,31 +84,54 @@ def wl_colours(g: GraphBatch, iterations: int, hash: str = DEFAULT_HASH) -> list
     order, receivers, starts = _segments(g.dst, g.n_nodes)
     src, label, dst = g.src[order], g.label[order], g.dst[order]
     c = g.colour
+    ties: _Ties | None = None
+    zero = U64(0)
     for _ in range(iterations):
         agg = np.zeros(g.n_nodes, dtype=U64)
         if len(src):
             msg = mix(c[src] ^ label)
             if hash == "set":
-                agg = _set_sums(dst, msg, g.n_nodes)
-            else:
-                agg[receivers] = np.add.reduceat(msg, starts)
+                ties = _Ties.first(dst, msg) if ties is None else ties.refine(msg)
+                msg = np.where(ties.counted, msg, zero)
+            agg[receivers] = np.add.reduceat(msg, starts)
         with np.errstate(over="ignore"):
             c = mix(c * _GOLDEN + agg)
         colours.append(c)
     return colours
 
 
-def _set_sums(dst: np.ndarray, msg: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Per node, the wrapping sum of its *distinct* messages (each counted once)."""
-    order = np.lexsort((msg, dst))
-    d, m = dst[order], msg[order]
-    first = np.ones(len(d), dtype=bool)
-    first[1:] = (d[1:] != d[:-1]) | (m[1:] != m[:-1])
-    d, m = d[first], m[first]
-    receivers, starts = np.unique(d, return_index=True)
-    agg = np.zeros(n_nodes, dtype=U64)
-    agg[receivers] = np.add.reduceat(m, starts)
-    return agg
+@dataclass
+class _Ties:
+    """For the set hash: which edges (in destination order) carry a message that an
+    earlier edge into the same node already carries (``counted`` False: summed once).
+
+    Refinement only splits colours (a colour hashes the previous one), so two messages
+    into a node that differ at one iteration differ at every later one: after the first
+    iteration only the edges that tied (``tied``, grouped by ``group``) are sorted again,
+    about a fifth of a delivery graph's edges, rather than all of them."""
+
+    counted: np.ndarray  # (E,) bool
+    tied: np.ndarray  # edges in a group of two or more equal (destination, message)
+    group: np.ndarray  # their group
+
+    @classmethod
+    def first(cls, dst: np.ndarray, msg: np.ndarray) -> _Ties:
+        return cls._split(np.ones(len(dst), dtype=bool), np.arange(len(dst)), dst, msg)
+
+    def refine(self, msg: np.ndarray) -> _Ties:
+        return self._split(self.counted, self.tied, self.group, msg[self.tied])
+
+    @staticmethod
+    def _split(counted: np.ndarray, edges: np.ndarray, group: np.ndarray, msg: np.ndarray):
+        order = np.lexsort((msg, group))
+        e, gr, m = edges[order], group[order], msg[order]
+        new = np.ones(len(e), dtype=bool)
+        new[1:] = (gr[1:] != gr[:-1]) | (m[1:] != m[:-1])
+        counted = counted.copy()
+        counted[e] = new
+        ids = np.cumsum(new) - 1
+        many = np.bincount(ids)[ids] > 1 if len(ids) else new
+        return _Ties(counted, e[many], ids[many])
 
 
 def pattern_tokens(g: GraphBatch) -> tuple[np.ndarray, np.ndarray]:

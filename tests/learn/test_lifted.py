@@ -396,3 +396,32 @@ def test_a_blend_weighs_the_learned_value_against_the_relaxation() -> None:
     assert blend.name == "ridge-WL+hadd" and blend.tree_depth == learned.tree_depth
     with pytest.raises(ValueError, match=r"in \[0, 1\]"):
         BlendedHeuristic(learned, hadd, 1.5)
+
+
+def test_set_hash_refines_only_the_tied_messages_and_agrees_with_a_full_sort() -> None:
+    """wl_colours' set hash sorts all messages once and then only the ones that tied; a
+    plain implementation that deduplicates every node's messages at every iteration gives
+    the same colours (on states where ties split at later iterations)."""
+    from relplan.learn.lifted import _GOLDEN, _segments, mix
+
+    task = toolbox(4, 5)
+    g = TaskGraphs(task).batch(random_states(task, n=30, steps=8, seed=7))
+    order, _, _ = _segments(g.dst, g.n_nodes)
+    src, label, dst = g.src[order], g.label[order], g.dst[order]
+    c, plain, splits = g.colour, [g.colour], []
+    for _ in range(4):
+        msg = mix(c[src] ^ label)
+        o = np.lexsort((msg, dst))
+        d, m = dst[o], msg[o]
+        first = np.ones(len(d), dtype=bool)
+        first[1:] = (d[1:] != d[:-1]) | (m[1:] != m[:-1])
+        splits.append(int(first.sum()))
+        receivers, starts = np.unique(d[first], return_index=True)
+        agg = np.zeros(g.n_nodes, dtype=np.uint64)
+        agg[receivers] = np.add.reduceat(m[first], starts)
+        with np.errstate(over="ignore"):
+            c = mix(c * _GOLDEN + agg)
+        plain.append(c)
+    assert splits[-1] > splits[0]  # ties of the first iteration split later
+    for a, b in zip(plain, wl_colours(g, 4, "set"), strict=True):
+        np.testing.assert_array_equal(a, b)
