@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from testsupport import SHORTCUT, task_from_text
+from testsupport import DOMAINS, SHORTCUT, task_from_text
 
 from relplan.plan.determinise import without_risky_outcomes
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
@@ -94,6 +94,32 @@ def test_an_undeclared_dead_end_is_found_by_h_max():
     task, planner = _planner(UNDECLARED, "undeclared.rules", risk=True)
     ok, declared, proven, _ = _masses(planner, *_after(task, planner, "start_risky R1 A"))
     assert (ok, declared, proven) == pytest.approx((0.6, 0.0, 0.4))
+
+
+COURIER = (DOMAINS / "courier-deadline.rules").read_text()
+MISSED = "deadend missed {\n  { (late) (delivered)! }\n}\n"
+
+
+@pytest.mark.parametrize("declared", [True, False], ids=["declared", "undeclared"])
+def test_a_deadline_the_agents_can_beat_is_no_risk_until_the_next_wait_ends_it(declared):
+    # courier-deadline: the deadline runs from the start (6.0) and its end makes the
+    # courier late, a dead end unless the parcel has arrived (declared, or undeclared: a
+    # late van can no longer deliver, which h_max proves). In the start state as it is that
+    # end is fatal; but the van can deliver before it, so away from the next WAIT it is no
+    # risk (valuing it would make every state of the task look lost), and the WAIT that
+    # does end it now is a certain dead end
+    assert MISSED in COURIER
+    text = COURIER if declared else COURIER.replace(MISSED, "")
+    task, planner = _planner(text, "courier.rules", risk=True)
+    w, t = _after(task, planner)
+    assert _masses(planner, w, t) == pytest.approx((1.0, 0.0, 0.0, 6.0))
+    ok, by_declared, by_hmax, wait = _masses(planner, w, t, next_only=True)
+    assert (ok, by_declared, by_hmax, wait) == pytest.approx(
+        (0.0, 1.0, 0.0, 6.0) if declared else (0.0, 0.0, 1.0, 6.0)
+    )
+    # on the highway the deadline stays beatable (the drive may still end in time)
+    w, t = _after(task, planner, "take_highway V")
+    assert _masses(planner, w, t)[0] == 1.0
 
 
 def test_the_safe_determinisation_drops_the_lucky_outcomes_of_risky_ends(risky):

@@ -66,7 +66,7 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
-    rk = risk_tables(st, on=risk)
+    rk = risk_tables(st, heuristic.dead_tables, on=risk)
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
@@ -121,6 +121,11 @@ def no_relaxed() -> Relaxed:
         timers=np.zeros(1),
         save_w=np.zeros(1, dtype=np.uint64),
         save_t=np.zeros(1),
+        neg_of=np.full(1, -1, dtype=np.int64),
+        run_of=np.full(1, -1, dtype=np.int64),
+        reach=np.zeros(1, dtype=np.bool_),
+        queue=np.zeros(1, dtype=np.int64),
+        unsat=np.zeros(1, dtype=np.int64),
     )
     return Relaxed(
         tables,

@@ -27,6 +27,19 @@ decision to the horizon and the dead-end cost); the masses split ``1 - P_ok`` in
 proportion to the two kinds of ``q_i``. The outcome's own chaining (rules reacting to
 it) is not followed, and an activity's own length and the discount before its end are
 ignored: this values the risk, not the time.
+
+**Avoidable ends.** An end that is a dead end *in the state as it is* may be harmless by
+the time it comes: a storm (an activity running from the start) that wrecks every box
+still on the ship, a dinner that ends the episode unless the dishes are done. Counting
+such an end as if it came now would value every state as lost. So, away from the next
+WAIT (where the end does come now and the mass is exact), an outcome counts only if it
+is still fatal after everything else the relaxation can do before it: the closure of the
+state without the activity (deletes ignored, the activity's own end excluded), with the
+outcome applied on top, must leave the goal unreachable (h_max = inf; for a declared dead
+end, the goal must not be in it). A van that breaks down with a parcel on board is
+fatal however the others move; the storm is not, as long as the boxes can be lifted
+first. The relaxation is optimistic here as everywhere: the time left before the end is
+not weighed, and the WAIT that reaches it values the rest exactly.
 """
 
 from __future__ import annotations
@@ -35,7 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.relaxation import H_MAX, evaluate_in
+from relplan.plan.relaxation import H_MAX, RelaxedTables, evaluate_in, explore, set_state
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.reference import EPS
@@ -53,11 +66,20 @@ class RiskTables(NamedTuple):
     timers: np.ndarray  # (T,) float64 scratch
     save_w: np.ndarray  # (W,) uint64 scratch: a state before a WAIT (init's resampling)
     save_t: np.ndarray  # (T,) float64
+    # the avoidable-end test (module docstring), on the dead-end relaxation's extended facts
+    neg_of: np.ndarray  # (F,) int64: the not-fact of each task fact, -1: none
+    run_of: np.ndarray  # (F,) int64: the running fact of each activity fact, -1: none
+    reach: np.ndarray  # (F_ext,) bool scratch: the closure
+    queue: np.ndarray  # (F_ext,) int64 scratch
+    unsat: np.ndarray  # (O,) int64 scratch
 
 
-def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTables:
+def risk_tables(
+    st: StepTask, dead: RelaxedTables | None = None, on: bool = True, proven: bool = True
+) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
-    triggered by a ``Terminate`` fact has that fact as its trigger bit)."""
+    triggered by a ``Terminate`` fact has that fact as its trigger bit); ``dead``: the
+    dead-end relaxation the avoidable-end test closes states on (None: risk off)."""
     ptr = np.zeros(st.n_timers + 1, dtype=np.int64)
     rules: list[int] = []
     for s in range(st.n_timers):
@@ -66,8 +88,16 @@ def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTable
             if int(st.trig_word[r]) == w and st.trig_bit[r] == b:
                 rules.append(r)
         ptr[s + 1] = len(rules)
+    neg_of = np.full(max(st.n_facts, 1), -1, dtype=np.int64)
+    run_of = np.full(max(st.n_facts, 1), -1, dtype=np.int64)
+    n_ext, n_ops = 1, 1
+    if dead is not None:
+        n_ext, n_ops = dead.n_ext, max(dead.op_npre.shape[0], 1)
+        nn = dead.neg_src.shape[0]
+        neg_of[dead.neg_src] = dead.n_facts + np.arange(nn)
+        run_of[dead.run_src] = dead.n_facts + nn + np.arange(dead.run_src.shape[0])
     return RiskTables(
-        on=np.array([on and len(rules) > 0]),
+        on=np.array([on and dead is not None and len(rules) > 0]),
         proven=np.array([proven]),
         ptr=ptr,
         rules=np.array(rules, dtype=np.int64),
@@ -75,6 +105,11 @@ def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTable
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
+        neg_of=neg_of,
+        run_of=run_of,
+        reach=np.zeros(n_ext, dtype=np.bool_),
+        queue=np.zeros(n_ext, dtype=np.int64),
+        unsat=np.zeros(n_ops, dtype=np.int64),
     )
 
 
@@ -88,13 +123,95 @@ def _outcome_p(thr, r, k):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False)
+def _close(t, reach, queue, unsat):  # pragma: no cover - compiled
+    """``reach`` (extended facts) closed under the relaxation's operators, deletes ignored."""
+    n = 0
+    for f in range(t.n_ext):
+        if reach[f]:
+            queue[n] = f
+            n += 1
+    npre, add_ptr, add = t.op_npre, t.op_add_ptr, t.op_add
+    use_ptr, use = t.fact_op_ptr, t.fact_op
+    for o in range(npre.shape[0]):
+        unsat[o] = npre[o]
+    free = t.free_ops
+    for i in range(free.shape[0]):
+        o = free[i]
+        for j in range(add_ptr[o], add_ptr[o + 1]):
+            if not reach[add[j]]:
+                reach[add[j]] = True
+                queue[n] = add[j]
+                n += 1
+    head = 0
+    while head < n:  # every fact is queued once
+        f = queue[head]
+        head += 1
+        for k in range(use_ptr[f], use_ptr[f + 1]):
+            o = use[k]
+            unsat[o] -= 1
+            if unsat[o] == 0:
+                for j in range(add_ptr[o], add_ptr[o + 1]):
+                    if not reach[add[j]]:
+                        reach[add[j]] = True
+                        queue[n] = add[j]
+                        n += 1
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers):  # pragma: no cover
+    """``rk.reach``: what the relaxation ``dt`` reaches from the state without the
+    activity of timer ``slot`` (its end excluded: only the outcome under test ends it)."""
+    unpack(st, words, timers, facts, ftimers)
+    a = st.timer_fact[slot]
+    facts[a] = False
+    ftimers[a] = 0.0
+    set_state(dt, ds, facts, ftimers)
+    for f in range(dt.n_ext):
+        rk.reach[f] = ds.true0[f]
+    _close(dt, rk.reach, rk.queue, rk.unsat)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _still_fatal(rk, st, dt, ds, e, ftimers, declared):  # pragma: no cover - compiled
+    """Whether outcome ``e`` (an effect row), applied on top of the closure in
+    ``rk.reach``, still leaves the goal out of reach: h_max = inf, or for a declared dead
+    end (which ends the episode there) the goal not already in the closure."""
+    true0 = ds.true0
+    for f in range(dt.n_ext):
+        true0[f] = rk.reach[f]
+    for f in range(st.n_facts):
+        w, b = f >> 6, np.uint64(1) << np.uint64(f & 63)
+        if st.eff_add[e, w] & b:
+            true0[f] = True
+            if rk.neg_of[f] >= 0:
+                true0[rk.neg_of[f]] = False
+        elif st.eff_del[e, w] & b:
+            true0[f] = False
+            if rk.neg_of[f] >= 0:
+                true0[rk.neg_of[f]] = True
+            if rk.run_of[f] >= 0:
+                true0[rk.run_of[f]] = False
+    for x in range(st.st_ptr[e], st.st_ptr[e + 1]):
+        a = st.timer_fact[st.st_slot[x]]
+        if rk.run_of[a] >= 0:
+            true0[rk.run_of[a]] = True
+    if declared:
+        for i in range(dt.goal.shape[0]):
+            if not true0[dt.goal[i]]:
+                return True
+        return False
+    return np.isinf(explore(dt, ds, ftimers, False))
+
+
+@njit(cache=True, nogil=True, _nrt=False)
 def dead_masses(
     rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
 ):  # pragma: no cover - compiled
     """(P_ok, mass_declared, mass_proven, wait) of the state ``words``/``timers`` (see the
     module docstring); ``facts``/``ftimers`` are (F,) work rows for the h_max test. With
     ``next_only`` only the activities the next WAIT ends count (those with the least time
-    left); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
+    left), and as they are; otherwise an end counts only if it is not avoidable (module
+    docstring); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
     only (no h_max test, which costs a relaxation per outcome)."""
     wait = np.inf
     for s in range(st.n_timers):
@@ -118,6 +235,7 @@ def dead_masses(
         w1[st.term_word[s]] |= st.term_bit[s]
         keep_dec = 1.0  # chance that no rule of this end gives a declared / proven dead end
         keep_pro = 1.0
+        closed = next_only  # the closure without this activity, for the avoidable-end test
         for j in range(rk.ptr[s], rk.ptr[s + 1]):
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
@@ -136,7 +254,15 @@ def dead_masses(
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
                 if is_dead_end(st, w2):
-                    q_dec += p
+                    if not next_only and not closed:
+                        _close_without(
+                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
+                        )
+                        closed = True
+                    if next_only or _still_fatal(
+                        rk, st, dead_tables, dead_scratch, e, ftimers, True
+                    ):
+                        q_dec += p
                     continue
                 if not (proven and rk.proven[0]):
                     continue
@@ -149,7 +275,15 @@ def dead_masses(
                     t2[st.st_slot[x]] = st.st_dur[x]
                 unpack(st, w2, t2, facts, ftimers)
                 if np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
-                    q_pro += p
+                    if not next_only and not closed:
+                        _close_without(
+                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
+                        )
+                        closed = True
+                    if next_only or _still_fatal(
+                        rk, st, dead_tables, dead_scratch, e, ftimers, False
+                    ):
+                        q_pro += p
             keep_dec *= 1.0 - q_dec
             keep_pro *= 1.0 - q_pro
         q = 1.0 - keep_dec * keep_pro
