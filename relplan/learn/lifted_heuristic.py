@@ -34,7 +34,7 @@ from relplan.learn.heuristic import has_success_counts, kind_of, model_for
 from relplan.learn.lifted import LiftedSpace
 from relplan.learn.model import RidgeModel
 from relplan.learn.state_graph import TaskGraphs
-from relplan.plan.heuristic import Heuristic, HeuristicError, HeuristicRequest
+from relplan.plan.heuristic import HeuristicError, HeuristicRequest
 from relplan.sim.batch import BatchState
 
 # A tree search reads a learned value after this many random decisions (``thts --depth``),
@@ -85,36 +85,6 @@ class LiftedRidgeHeuristic:
             v = self.space.predict(g, self.coef, self.b)
             out[rows] = np.minimum(v, self.ceiling.values(bs, rows))
         return out
-
-    def action_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
-        raise NotImplementedError(f"{self.name} estimates state values only (V̂, not Q̂)")
-
-
-class BlendedHeuristic:
-    """``w·V̂ + (1 − w)·V_h``: a learned heuristic's values blended with a relaxation's
-    (h_add's, the default planner's), state by state (kind "state").
-
-    A tree search reads it where it reads the learned value alone (``tree_depth``): the
-    relaxation keeps the value moving by a step cost per decision of progress, the learned
-    term adds what the relaxation does not see. ``weight`` 1 is the learned value, 0 the
-    relaxation's."""
-
-    kind: Literal["state", "action"] = "state"
-
-    def __init__(self, learned: LiftedRidgeHeuristic, relaxed: Heuristic, weight: float):
-        if not 0.0 <= weight <= 1.0:
-            raise ValueError(f"the blend weight must be in [0, 1] (got {weight:g})")
-        self.learned, self.relaxed, self.weight = learned, relaxed, float(weight)
-        self.name = f"{learned.name}+{relaxed.name}"
-        self.tree_depth = learned.tree_depth
-
-    def state_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
-        w = self.weight
-        v = self.learned.state_values(bs, applicable)
-        h = self.relaxed.state_values(bs, applicable)
-        # a state h_max proves dead is worth a dead end's return in both terms (V̂'s
-        # ceiling), so in the blend too
-        return w * v + (1.0 - w) * h
 
     def action_values(self, bs: BatchState, applicable: np.ndarray) -> np.ndarray:
         raise NotImplementedError(f"{self.name} estimates state values only (V̂, not Q̂)")

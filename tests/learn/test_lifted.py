@@ -375,29 +375,6 @@ def test_cross_validation_holds_out_whole_episodes() -> None:
     assert episode_groups(recs[:5] + other, np.arange(10)).tolist() == [0] * 5 + [1] * 5
 
 
-def test_a_blend_weighs_the_learned_value_against_the_relaxation() -> None:
-    from relplan.learn.lifted_heuristic import BlendedHeuristic
-    from relplan.plan.heuristic import HeuristicRequest, make_heuristic
-
-    task = toolbox(3, 3)
-    bs = random_states(task, n=8, steps=4)
-    values = np.random.default_rng(4).normal(40, 20, len(bs))
-    model = fit_model(
-        Dataset(path="mem", records=records_of(task, bs, values)), FeatureKind.WL, lam=1.0
-    ).model
-    learned = LiftedRidgeHeuristic(model, task)
-    hadd = make_heuristic("hadd", HeuristicRequest(task=task))
-    applicable = np.ones((len(bs), task.n_decisions), dtype=bool)
-    v, h = learned.state_values(bs, applicable), hadd.state_values(bs, applicable)
-    assert np.abs(v - h).max() > 1.0
-    for w in (0.0, 0.3, 1.0):
-        blend = BlendedHeuristic(learned, hadd, w)
-        np.testing.assert_allclose(blend.state_values(bs, applicable), w * v + (1 - w) * h)
-    assert blend.name == "ridge-WL+hadd" and blend.tree_depth == learned.tree_depth
-    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
-        BlendedHeuristic(learned, hadd, 1.5)
-
-
 def test_set_hash_refines_only_the_tied_messages_and_agrees_with_a_full_sort() -> None:
     """wl_colours' set hash sorts all messages once and then only the ones that tied; a
     plain implementation that deduplicates every node's messages at every iteration gives
