@@ -153,6 +153,14 @@ def run(
         "end in a dead end (docs/planners.md) [default: on for the default planner].",
         show_default=False,
     ),
+    learned_weight: float | None = typer.Option(
+        None,
+        "--learned-weight",
+        help="thts with a learned --heuristic on the default planner: its value's weight "
+        "against the default's hadd, V = w·V̂ + (1 - w)·V_hadd (1: the learned value alone) "
+        "[default: 0.5 there].",
+        show_default=False,
+    ),
     episodes: int = typer.Option(10, "--episodes", "-e", help="Episodes to run."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random draw."),
     explore: float = typer.Option(
@@ -239,9 +247,12 @@ def run(
                     markup=False,
                 )
             h, heuristic, depth, init = None, "none", None, Init.none
+    relaxation, weight = _relaxation_beside(
+        task, h, default and not own_heuristic, learned_weight, quiet, heuristic
+    )
     if own_depth and depth is not None and h is not None:
         also = ""
-        tree_depth = getattr(h, "tree_depth", None)
+        tree_depth = None if relaxation is not None else getattr(h, "tree_depth", None)
         if planner is PlannerName.thts and tree_depth is not None:
             # a learned value is read after random decisions in the tree too, not at the
             # leaf itself nor as new nodes' initial values (relplan.learn.lifted_heuristic)
@@ -266,6 +277,8 @@ def run(
             init=init.value,
             init_visits=init_visits,
             risk=risk,
+            relaxation=relaxation,
+            learned_weight=weight,
             first_action=first_action.value,
             ties=None if ties is None else ties.value,
             rollout_dead_ends=rollout_dead_ends,
@@ -326,6 +339,7 @@ def run(
             "depth": depth,
             "heuristic": heuristic,
             "risk": risk,
+            "learned_weight": None if relaxation is None else weight,
             "ties": (ties or Ties.random).value if planner is PlannerName.mc else None,
             "seed": seed,
         }
@@ -338,8 +352,60 @@ def run(
         label += "" if backup is None else f", backup {backup.value}"
         label += "" if init is Init.none else f", init {init.value}"
         label += ", risk" if risk else ""
+        if relaxation is not None:
+            label += f", {weight:g}·{heuristic} + {1 - weight:g}·{DEFAULT.heuristic}"
         label += ")"
     _print_summary(task, label, budget, depth, heuristic, summary)
+
+
+def _relaxation_beside(
+    task: GroundTask,
+    h: object,
+    on_default: bool,
+    weight: float | None,
+    quiet: bool,
+    name: str,
+) -> tuple[object | None, float]:
+    """(the relaxation compiled beside a learned heuristic, the learned value's weight).
+
+    On the default planner a learned heuristic (any the search cannot compile, exact
+    values aside) does not replace the default's relaxation but is mixed with it,
+    ``V = w·V̂ + (1 - w)·V_hadd`` (docs/planners.md, "A learned heuristic on the default
+    planner"); a heuristic with tree settings of its own (``tree_depth``: ridge-WL) keeps
+    them unless ``--learned-weight`` is given. Elsewhere: (None, 1)."""
+    from relplan.plan.defaults import LEARNED_WEIGHT
+    from relplan.plan.heuristic import risk_included
+    from relplan.plan.relaxed_heuristic import RelaxedHeuristic
+
+    if weight is not None and not 0.0 <= weight <= 1.0:
+        raise fail(
+            f"--learned-weight must be between 0 and 1 (got {weight:g})",
+            "1 plans with the learned value alone, 0 with the default's relaxation alone",
+        )
+    learned = h is not None and not isinstance(h, RelaxedHeuristic) and not risk_included(h)
+    if not (on_default and learned):
+        if weight is not None:
+            raise fail(
+                "--learned-weight mixes a learned --heuristic with the default planner's "
+                "relaxation",
+                "name a learned heuristic (ridge-F, ridge-WL, ...) and no --planner",
+            )
+        return None, 1.0
+    if weight is None and getattr(h, "tree_depth", None) is not None:
+        return None, 1.0
+    w = LEARNED_WEIGHT if weight is None else weight
+    try:
+        relaxation = make_heuristic(DEFAULT.heuristic, HeuristicRequest(task=task, quiet=True))
+    except HeuristicError:
+        return None, 1.0  # the relaxation does not apply to the task: the learned value alone
+    if not quiet:
+        err.print(
+            f"note: --heuristic {name} on the default planner: mixed with "
+            f"{DEFAULT.heuristic}, V = {w:g}·{name} + {1 - w:g}·{DEFAULT.heuristic} "
+            "(--learned-weight 1: the learned value alone)",
+            markup=False,
+        )
+    return relaxation, w
 
 
 def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
@@ -394,8 +460,15 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
             init=kw["init"],  # type: ignore[arg-type]
             init_visits=int(kw["init_visits"]),  # type: ignore[call-overload]
             risk=bool(kw["risk"]),
+            learned_weight=float(kw["learned_weight"]),  # type: ignore[arg-type]
         )
-        return THTSPlanner(task, opts_t, kw["heuristic"], engine=str(kw["engine"]))  # type: ignore[arg-type]
+        return THTSPlanner(
+            task,
+            opts_t,
+            kw["heuristic"],  # type: ignore[arg-type]
+            engine=str(kw["engine"]),
+            relaxation=kw["relaxation"],  # type: ignore[arg-type]
+        )
     from relplan.plan.uct import UCTOptions, UCTPlanner
 
     if backup is not None:

@@ -137,6 +137,11 @@ def build_planner(
 # trials per decision; thts's own defaults for the rest (self-loops valued by their
 # parent; initial values sampled on to the end of the running activities, 8 samples of a
 # random decision).
+# A learned heuristic named on top of the default (`relplan run FILE --heuristic ridge-F`):
+# its value's weight beside the default's relaxation, V = w·V̂ + (1 - w)·V_hadd
+# (docs/planners.md, "A learned heuristic on the default planner").
+LEARNED_WEIGHT = 0.5
+
 DEFAULT = PlannerSetting(
     "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=60, risk=True
 )

@@ -18,7 +18,7 @@ from relplan.plan.relaxation import compile_relaxed, h_add_one
 from relplan.plan.relaxed_heuristic import value_of
 from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.thts.backup import chance_value
-from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import learned_terms, queue_terms, relaxed_value, wait_risk
 from relplan.plan.thts.risk import dead_masses
 from relplan.plan.thts.select import MAXUCT
 from relplan.sim import step as ST
@@ -281,12 +281,39 @@ THREE = (
 def test_a_learned_heuristic_with_the_risk_avoids_the_trap():
     # h_add behind the Python protocol stands for a learned V̂: it values the shortcut's
     # lucky end. With the risk weighed the planner takes the safe way every time; without
-    # it, it walks into the trap (22/30 on these seeds)
+    # it, it walks into the trap (22/30 and 25/30 on these seeds; with q ignored at the
+    # leaves the second gives 23/30)
     task = task_from_text(THREE, "three.rules")
     h = _Values(planner_h(task))
-    runs = {}
-    for risk in (True, False):
-        opts = THTSOptions(rollouts=60, init="heuristic", backup="maxuct", depth=0, risk=risk)
-        runs[risk] = run_episodes(task, THTSPlanner(task, opts, h), 30, seed=0)
-    assert runs[True].success_rate == 1.0
-    assert runs[False].dead_ends >= 4
+    for ends in (True, False):  # initial samples that run the activities to their ends or not
+        runs = {}
+        for risk in (True, False):
+            opts = THTSOptions(
+                rollouts=60, init="heuristic", backup="maxuct", depth=0, risk=risk, init_ends=ends
+            )
+            runs[risk] = run_episodes(task, THTSPlanner(task, opts, h), 30, seed=0)
+        assert runs[True].success_rate == 1.0, ends
+        assert runs[False].dead_ends >= 4, ends
+
+
+def test_a_learned_value_mixed_with_the_relaxation_weighs_the_risk_in_both():
+    # V = (1 - w) V_hadd + w (P_ok V̂ + (1 - P_ok) V_dead), V_hadd with the risk weighed
+    task = task_from_text(RISKY, "risky.rules")
+    opts = THTSOptions(rollouts=1, init="heuristic", backup="maxuct", risk=True, init_ends=False)
+    opts = dataclasses.replace(opts, learned_weight=0.25)
+    planner = THTSPlanner(task, opts, Optimist(), relaxation=planner_h(task))
+    assert planner.values_risk and planner.mixed == 0.75
+    w, t = _after(task, planner, "start_risky R1 A")
+    f = np.zeros(task.n_facts, dtype=bool)
+    v_hadd, _ = relaxed_value(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1)
+    dead, base, mult = queue_terms(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1, 0.25)
+    assert not dead
+    assert base == pytest.approx(0.75 * v_hadd + 0.25 * 0.4 * -101.0)
+    assert mult == pytest.approx(0.25 * 0.6)
+    start = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    planner.plan(start, np.random.default_rng(0))
+    risky_a = task.decision_index("start_risky R1 A")
+    assert _root_init(planner)[risky_a] == pytest.approx(-1.0 + base + mult * 100.0)
+    # an exact value is not mixed (nor given the risk): it is the expectation already
+    exact = make_heuristic("exact", HeuristicRequest(task=task))
+    assert THTSPlanner(task, opts, exact, relaxation=planner_h(task)).mixed == 0.0

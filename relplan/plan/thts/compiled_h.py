@@ -12,7 +12,10 @@ it is labelled solved with the dead-end value, and no trial simulates under it a
 Other heuristics (learned ridge models, the exact table, plugins) go through the Python
 protocol once per wave (:mod:`.search`). :class:`Relaxed` bundles the arguments; without
 a relaxed heuristic the search gets :func:`no_relaxed`'s stand-in of the same types
-(``code < 0``: not used).
+(``code < 0``: not used). A Python heuristic still gets the risk of running activities
+and h_max's dead-end labels (:func:`risk_only`, :func:`learned_terms`), and can be mixed
+with a relaxation compiled beside it (:func:`queue_terms`): every value the search queues
+for Python is ``base + mult · V̂``, the compiled parts in ``base`` and ``mult``.
 """
 
 from __future__ import annotations
@@ -239,6 +242,29 @@ def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
         return False, 0.0, 1.0
     ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
     return False, (1.0 - ok) * v_dead, ok
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def queue_terms(rx, st, words, timers, facts, ftimers, steps, mix):  # pragma: no cover
+    """(dead, base, mult) for a state valued by a Python heuristic: the value is
+    ``base + mult · V̂`` (``dead``: known without ``V̂``, ``base`` alone). Without a
+    compiled relaxation (``rx.code < 0``) :func:`learned_terms`. With one beside the
+    Python heuristic (the default planner's h_add under a learned one) the two are mixed,
+    ``mix`` the learned value's weight::
+
+        V = (1 - mix) · V_relaxed + mix · (P_ok · V̂ + (1 - P_ok) · V_dead)
+
+    ``V_relaxed`` the relaxation's value with the risk weighed (:func:`relaxed_value`),
+    so the risk enters both parts alike; a state the relaxation proves dead is ``dead``."""
+    if rx.code[0] < 0:
+        return learned_terms(rx, st, words, timers, facts, ftimers, steps)
+    hv, dead = relaxed_value(rx, st, words, timers, facts, ftimers, steps)
+    if dead:
+        return True, hv, 0.0
+    ok, v_dead = 1.0, 0.0
+    if rx.risk.on[0]:
+        ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
+    return False, (1.0 - mix) * hv + mix * (1.0 - ok) * v_dead, mix * ok
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import queue_terms, relaxed_value, wait_risk
 from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.jit import njit
@@ -85,10 +85,12 @@ def any_running(timers):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False)
-def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
+def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
     random one; with ``ends`` each runs on until no activity runs): with the compiled
-    relaxation heuristic ``rx`` at once, else queued for the Python heuristic. Sample
+    relaxation heuristic ``rx`` at once (``mix < 0``: no Python heuristic), else queued
+    for the Python heuristic, mixed with ``rx``'s value when it has one (``mix`` the
+    Python value's weight; :func:`.compiled_h.queue_terms`). Sample
     ``k`` draws from key ``k`` of the family ``key`` (the trial's key), from the node's step
     counter on: the samples differ, the decisions share them (common random numbers)."""
     c = applicable_list(st, tree.words[node], wv.idx)
@@ -172,7 +174,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                     last = 0
                     drawn = drawn or rnd
                     steps += 1
-            if flag == RUNNING and rx.code[0] >= 0:
+            if flag == RUNNING and rx.code[0] >= 0 and mix < 0.0:
                 h = state_hash(rw, rt)
                 hv = np.nan
                 for m in range(k):  # samples that ended in the same state share V̂
@@ -188,7 +190,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
                     rest += g + disc * hv
                     k_rest += 1
             elif flag == RUNNING:
-                dead, hb, hm = learned_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps)
+                dead, hb, hm = queue_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps, mix)
                 if dead:  # h_max proves it: the dead-end value, V̂ not asked
                     total += g + disc * hb
                 else:
@@ -220,7 +222,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
             for e in range(e0, wv.n_e[0]):
                 wv.e_base[e] /= k
                 wv.e_mult[e] /= k
-    if rx.code[0] >= 0:  # valued already: the node's value is its best decision's
+    if rx.code[0] >= 0 and mix < 0.0:  # valued already: the node's value is its best decision's
         best = -np.inf
         for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
             best = max(best, tree.c_init[j])

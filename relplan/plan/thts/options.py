@@ -25,6 +25,9 @@ class THTSOptions:
     # a compiled relaxation's values weigh the chance that the activities running in the
     # state end in a dead end (:mod:`relplan.plan.thts.risk`)
     risk: bool = False
+    # with a Python heuristic and a compiled relaxation beside it (THTSPlanner's
+    # ``relaxation``): the Python heuristic's weight, V = w·V̂ + (1 - w)·V_relaxation
+    learned_weight: float = 0.5
     wave: int | None = None  # trials per batch (None: 1, or round(sqrt(N)) with a heuristic)
     reuse: bool = True  # keep the subtree of the state reached between real steps
     solve: bool = True  # solved labels (exact values of terminal / deterministic subtrees)
@@ -55,5 +58,7 @@ class THTSOptions:
             raise ValueError(f"init_visits must be at least 1 (got {self.init_visits})")
         if self.wave is not None and self.wave < 1:
             raise ValueError(f"wave must be at least 1 (got {self.wave})")
+        if not 0.0 <= self.learned_weight <= 1.0:
+            raise ValueError(f"learned_weight must be between 0 and 1 (got {self.learned_weight})")
         if self.timer_grid is not None and not self.timer_grid >= 0:
             raise ValueError(f"timer_grid must not be negative (got {self.timer_grid})")

@@ -45,7 +45,12 @@ class THTSPlanner:
         heuristic: Heuristic | None = None,
         engine: str = "auto",
         simulator: Simulator | None = None,
+        relaxation: Heuristic | None = None,
     ):
+        """``relaxation``: a relaxation heuristic compiled beside a Python ``heuristic``
+        (a learned one), the values mixed by ``options.learned_weight``
+        (:func:`.compiled_h.queue_terms`); ignored with a relaxation or an exact
+        ``heuristic``."""
         self.task = task
         self.options = opts = options or THTSOptions()
         if engine not in ("auto", "numba"):
@@ -68,7 +73,19 @@ class THTSPlanner:
         rx = relaxed_for(heuristic, st, opts.risk)
         wanted = opts.depth is not None or opts.init == "heuristic"
         self.heuristic = heuristic if (rx is None and wanted) else None
-        if rx is None and self.heuristic is not None and opts.risk and not risk_included(heuristic):
+        # the relaxation's share of a learned value (0: the learned value alone)
+        self.mixed = 0.0
+        exact = risk_included(heuristic)
+        if rx is None and self.heuristic is not None and relaxation is not None and not exact:
+            rx = relaxed_for(relaxation, st, opts.risk)
+            if rx is None:
+                raise ValueError(
+                    f"thts mixes a learned value with a relaxation heuristic, not with "
+                    f"{getattr(relaxation, 'name', relaxation)!r} (use goal-count, hmax, hadd "
+                    "or hff)"
+                )
+            self.mixed = 1.0 - opts.learned_weight
+        elif rx is None and self.heuristic is not None and opts.risk and not exact:
             # a Python heuristic gets the same risk treatment: an h_max relaxation alongside
             # it labels the dead ends it proves and weighs the running activities' risk into
             # the values the heuristic gives (compiled_h.learned_terms)
@@ -93,6 +110,7 @@ class THTSPlanner:
         grid = default_timer_grid(task) if opts.timer_grid is None else opts.timer_grid
         self.grid = float(grid or 0.0)
         self.par[S.P_GRID] = self.grid
+        self.par[S.P_MIX] = 1.0 - self.mixed
         # with heuristic initialisation no leaf is rolled out: None tells numba so, and the
         # default planner's first run does not compile the rollout (search.descend)
         self.roll = None if opts.init == "heuristic" else np.int64(0)

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from relplan.plan.thts.backup import backup_trial, loop_value
-from relplan.plan.thts.compiled_h import learned_terms, relaxed_value, wait_risk
+from relplan.plan.thts.compiled_h import learned_terms, queue_terms, relaxed_value, wait_risk
 from relplan.plan.thts.init import CHAINING, INIT_HEURISTIC, KIND_LEAF, OK, init_node, push_entry
 from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
@@ -51,8 +51,9 @@ FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
     P_INIT_SAMPLES,
     P_INIT_ENDS,
     P_GRID,
-) = range(11)
-N_PAR = 11
+    P_MIX,
+) = range(12)
+N_PAR = 12
 
 
 class Wave(NamedTuple):
@@ -146,6 +147,9 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
     iv = int(par[P_INIT_VISITS])
     loops = par[P_LOOPS] > 0
     grid = par[P_GRID]
+    # a Python heuristic's weight beside a compiled relaxation (compiled_h.queue_terms);
+    # negative: no Python heuristic, the relaxation's values are the search's own
+    mix = par[P_MIX] if par[P_HAS_H] > 0 else -1.0
     # the trial's own state, carried down the path: with a timer grid (continuous
     # durations) a child stands for a cell of states and the trial goes on from the one it
     # drew, as uct's simulations do; with exact keys it is the child's state
@@ -162,7 +166,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
             break
         if tree.cn0[node] < 0:
             if init:
-                status = init_node(tree, st, node, wv, iv, ks, ends, key, sc, rx)
+                status = init_node(tree, st, node, wv, iv, ks, ends, key, sc, rx, mix)
                 if status != OK:
                     return status
                 break
@@ -228,7 +232,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
                 tree.solved[node] = True
                 tree.v[node] = hv
                 break
-            if depth == 0 and not init:
+            if depth == 0 and not init and mix < 0.0:
                 wv.use_node[i] = False
                 wv.val[i] = hv
                 break
@@ -239,7 +243,7 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
                 tree.v[node] = hv
                 break
         if init:
-            status = init_node(tree, st, node, wv, iv, ks, ends, key, sc, rx)
+            status = init_node(tree, st, node, wv, iv, ks, ends, key, sc, rx, mix)
             if status != OK:
                 return status
             break
@@ -248,15 +252,15 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
         g, disc, rflag, taken, elapsed, last = rollout(st, rw, rt, steps, depth, key, sc, wv.idx)
         if rflag < 0:
             return CHAINING
-        if rflag == RUNNING and rx.code[0] >= 0:
+        if rflag == RUNNING and rx.code[0] >= 0 and mix < 0.0:
             tail, _ = relaxed_value(rx, st, rw, rt, wv.f_row, wv.f_timers, steps + taken)
             g += disc * tail
         wv.use_node[i] = False
         wv.val[i] = g
         if rflag == RUNNING and par[P_HAS_H] > 0:
             # V̂ where the rollout stopped, its running activities' risk weighed (or the
-            # dead-end value h_max proves there: nothing to ask)
-            dead, hb, hm = learned_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps + taken)
+            # dead-end value h_max proves there: nothing to ask), mixed with a relaxation's
+            dead, hb, hm = queue_terms(rx, st, rw, rt, wv.f_row, wv.f_timers, steps + taken, mix)
             if dead:
                 wv.val[i] = g + disc * hb
             else:
