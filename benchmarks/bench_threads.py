@@ -2,6 +2,7 @@
 
     NUMBA_NUM_THREADS=2 python benchmarks/bench_threads.py           # full run (~2 min)
     NUMBA_NUM_THREADS=2 python benchmarks/bench_threads.py --quick
+    NUMBA_NUM_THREADS=2 python benchmarks/bench_threads.py --load-only   # part 3 (~2 min)
     python benchmarks/bench_threads.py --json out.json
 
 Two parts, both in this one run so that the ratios compare like with like on a loaded
@@ -21,6 +22,13 @@ machine:
    rusage) per decision with start-up, the planner's own wall time per decision (the
    command's ``seconds_per_decision``), and the ratio 2 threads / 1 thread. The
    acceptance line (issue 13): 2 threads never slower than 1.
+3. **Under load** (``--load``, or alone with ``--load-only``): mc at N = 100 on
+   toolbox-horizon in this process, the kernel forced serial, forced parallel and left to
+   choose (:class:`relplan.sim.kernel.RegionChoice`), interleaved, first as the machine is,
+   then with one core kept busy by a spin loop this benchmark starts (and stops): wall and
+   CPU ms per decision and the ratios to serial in the same condition. The target: the
+   choice never more than ~10 % slower than serial under load, and faster than serial
+   when the machine is quiet.
 """
 
 from __future__ import annotations
@@ -134,10 +142,85 @@ def run_command(threads: int, n: int, episodes: int) -> dict[str, float]:
     }
 
 
+def mc_modes(episodes: int, rounds: int) -> dict[str, dict[str, float]]:
+    """mc N=100 on toolbox-horizon, kernel serial / parallel / choosing, interleaved by
+    round; wall and CPU ms per decision of each (the planner's own time)."""
+    from relplan.plan.episode import run_episode
+    from relplan.plan.mc import MCOptions, MCPlanner
+
+    task = ground(load_file(DOMAINS / "toolbox-horizon.rules").domain)
+    modes = {"serial": False, "parallel": True, "choice": None}
+    planners = {}
+    for name, parallel in modes.items():
+        planner = MCPlanner(task, MCOptions(rollouts=100))
+        assert planner.rollouts.kernel is not None, "needs numba"
+        planner.rollouts.kernel.parallel = parallel
+        run_episode(task, planner, 99, 0, keep_records=False)  # load the kernel, time both ways
+        planners[name] = planner
+    sums = {m: [0.0, 0.0, 0] for m in modes}
+    for r in range(rounds):
+        for name in modes if r % 2 == 0 else reversed(list(modes)):
+            w0, c0 = time.perf_counter(), time.process_time()
+            for e in range(episodes):
+                res = run_episode(task, planners[name], 7, r * episodes + e, keep_records=False)
+                sums[name][2] += res.steps
+            sums[name][0] += time.perf_counter() - w0
+            sums[name][1] += time.process_time() - c0
+    out = {}
+    for name, (wall, cpu, decisions) in sums.items():
+        out[name] = {
+            "wall_ms": 1000 * wall / decisions,
+            "cpu_ms": 1000 * cpu / decisions,
+            "decisions": decisions,
+        }
+    choice = planners["choice"].rollouts.kernel.choices
+    out["choice"]["parallel_now"] = float(all(c.best == 1 for c in choice.values()))
+    out["choice"]["switches"] = float(sum(c.switches for c in choice.values()))
+    return out
+
+
+def under_load(episodes: int, rounds: int) -> dict[str, object]:
+    """:func:`mc_modes` as the machine is, then with one core kept busy."""
+    out: dict[str, object] = {}
+    for condition in ("as is", "one core busy"):
+        spin = None
+        if condition == "one core busy":
+            # at the same niceness as this process: a job of the same standing on that core
+            nice = os.nice(0)
+            spin = subprocess.Popen(
+                [sys.executable, "-c", f"import os; os.nice({nice}); exec('while True: pass')"]
+            )
+            time.sleep(0.5)
+        try:
+            load = os.getloadavg()[0]
+            res = mc_modes(episodes, rounds)
+        finally:
+            if spin is not None:
+                spin.kill()
+                spin.wait()
+        ser = res["serial"]
+        print(f"mc N=100 on toolbox-horizon, {condition} (load average {load:.2f}):")
+        for name, r in res.items():
+            extra = ""
+            if name == "choice":
+                way = "parallel" if r["parallel_now"] else "serial"
+                extra = f"; ends {way}, {r['switches']:.0f} switches"
+            print(
+                f"  {name:8s} {r['wall_ms']:6.2f} ms wall {r['cpu_ms']:6.2f} ms cpu per decision"
+                f"  / serial: wall {r['wall_ms'] / ser['wall_ms']:.2f}"
+                f" cpu {r['cpu_ms'] / ser['cpu_ms']:.2f}{extra}",
+                flush=True,
+            )
+        out[condition] = {"load": load, **res}
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions and episodes")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument("--load", action="store_true", help="also part 3: mc under load")
+    ap.add_argument("--load-only", action="store_true", help="part 3 alone")
     args = ap.parse_args()
     reps = 6 if args.quick else 20
     episodes = 3 if args.quick else 10
@@ -147,6 +230,12 @@ def main() -> int:
         f"PARALLEL_MIN_WORK = {PARALLEL_MIN_WORK}"
     )
     out: dict[str, object] = {"cpu": cpu_name(), "load_before": os.getloadavg()}
+    if args.load or args.load_only:
+        out["under_load"] = under_load(2 if args.quick else 5, 2 if args.quick else 4)
+    if args.load_only:
+        if args.json:
+            args.json.write_text(json.dumps(out, indent=2))
+        return 0
     for depth in (None, 5):
         print(f"rollout kernel, toolbox-horizon, depth {depth or 'to the end'}:")
         out[f"kernel_depth_{depth}"] = kernel_sizes(reps, depth)

@@ -30,6 +30,7 @@ to the ``relplan`` logger when the cache is missing. Without numba the module im
 from __future__ import annotations
 
 import logging
+import math
 import os
 import time
 import weakref
@@ -61,12 +62,12 @@ log = logging.getLogger("relplan")
 STUCK = 5  # play(): no decision was applicable (the row is marked truncated)
 # The numpy engine names the rules that fired in the current and the last 8 chaining rounds.
 _RECENT_ROUNDS = 8
-# A batch runs in the parallel region only when its expected work (rows times the decisions
-# each may take: the depth limit, else the horizon left) reaches this many decisions and it
-# has at least two rows per thread. A decision costs ~0.17 us of CPU (toolbox-horizon), so
-# this is ~0.35 ms of serial work: below it the region's fixed cost, and above all waiting
-# at its barrier for a thread the loaded machine has descheduled (wall 2-8x the serial
-# time at 16-128 short rows), outweighs the split (benchmarks/bench_threads.py).
+# A batch is a candidate for the parallel region only when its expected work (rows times
+# the decisions each may take: the depth limit, else the horizon left) reaches this many
+# decisions and it has at least two rows per thread. A decision costs ~0.17 us of CPU
+# (toolbox-horizon), so this is ~0.35 ms of serial work: below it the region's fixed cost
+# outweighs the split, even on a quiet machine (benchmarks/bench_threads.py). Whether a
+# candidate does run there is measured as it runs (RegionChoice, below).
 PARALLEL_MIN_WORK = 2000
 # What the notice says a part's first compile into an empty cache costs, in CPU seconds
 # (user + sys; wall time is longer on a loaded machine): the rollout kernel (the loop a
@@ -224,6 +225,71 @@ def use_parallel(rows: int, per_row: int, parallel: bool | None) -> bool:
     return threads > 1 and rows >= 2 * threads and rows * per_row >= PARALLEL_MIN_WORK
 
 
+# Whether a batch worth the parallel region (use_parallel) actually runs there is measured,
+# not fixed: on a quiet machine the region gains ~25 % (mc at N = 100), but with the other
+# core taken it waits at its barrier for the thread that core's scheduler holds back, and
+# one decision then costs 2-2.5x the serial one (benchmarks/bench_threads.py). So each kind
+# of batch keeps the wall time per decision of both ways, runs the faster, and re-times the
+# other now and then: PROBE_FIRST batches after a change of mind, twice as many after every
+# probe that confirms it, at most PROBE_LAST (so a probe that loses costs under 1 % when the
+# load holds, and a change of load is noticed within PROBE_LAST batches). It changes its
+# mind when two probes in a row beat the running way: one batch can be lucky. The choice never
+# changes results: rows draw from their own streams.
+PROBE_FIRST = 8
+PROBE_LAST = 128
+_SMOOTH = 0.25  # weight of the newest batch in the running way's estimate
+
+
+class RegionChoice:
+    """Serial or parallel for one kind of batch, by measured wall seconds per decision."""
+
+    def __init__(self) -> None:
+        self.cost = [math.nan, math.nan]  # [serial, parallel]: seconds per decision
+        self.best = 1  # the way that runs (parallel until measured otherwise)
+        self.batches = 0
+        self.gap = PROBE_FIRST
+        self.next_probe = 0
+        self.switches = 0
+        self.won = False  # the last probe beat the running way (one more must, to switch)
+
+    def pick(self) -> bool:
+        """Whether the next batch runs in the parallel region."""
+        for way in (1, 0):  # time both ways first
+            if math.isnan(self.cost[way]):
+                return bool(way)
+        if self.batches >= self.next_probe:
+            return not self.best  # a probe of the other way
+        return bool(self.best)
+
+    def record(self, parallel: bool, seconds: float, decisions: int) -> None:
+        """A batch that ran ``parallel`` (or not) took ``seconds`` for ``decisions``."""
+        self.batches += 1
+        if decisions <= 0:
+            return
+        way, c = int(parallel), seconds / decisions
+        if way == self.best:
+            old = self.cost[way]
+            self.cost[way] = c if math.isnan(old) else old + _SMOOTH * (c - old)
+            return
+        # a probe (or the first batch of that way): its one timing against the running
+        # way's estimate; an old estimate of it says nothing about the load now
+        self.cost[way] = c
+        if c < self.cost[self.best] or math.isnan(self.cost[self.best]):
+            if self.won or math.isnan(self.cost[self.best]):
+                self.best = way
+                self.switches += 1
+                self.gap = PROBE_FIRST
+                self.won = False
+            else:  # one batch can be lucky on a loaded machine: a second probe at once
+                self.won = True
+                self.next_probe = self.batches
+                return
+        else:
+            self.won = False
+            self.gap = min(2 * self.gap, PROBE_LAST)
+        self.next_probe = self.batches + self.gap
+
+
 def _chaining_error(engine: FastEngine, st: StepTask, rounds: int, last_round) -> ChainingError:
     looping = np.flatnonzero(np.asarray(last_round)[: st.n_world] >= rounds - _RECENT_ROUNDS)
     return ChainingError([engine.world_names[i] for i in looping], st.max_chaining)
@@ -269,7 +335,9 @@ class RolloutKernel:
     def __init__(self, engine: FastEngine, parallel: bool | None = None):
         self.engine = engine
         self.st = task_for(engine)
-        self.parallel = parallel
+        self.parallel = parallel  # None: decided per batch (use_parallel, RegionChoice)
+        # per kind of batch (rows to the power of two, depth-limited or not)
+        self.choices: dict[tuple[int, bool], RegionChoice] = {}
 
     def run(
         self,
@@ -304,9 +372,20 @@ class RolloutKernel:
         left = st.horizon - int(steps.min()) if steps.size else 0
         per_row = max(1, left if limit < 0 else min(limit, left))
         _notice_compile("rollout kernel", _rollouts)
+        parallel = use_parallel(live.size, per_row, self.parallel)
+        choice = None
+        if parallel and self.parallel is None:
+            kind = (int(live.size).bit_length(), limit >= 0)
+            choice = self.choices.get(kind)
+            if choice is None:
+                choice = self.choices[kind] = RegionChoice()
+            parallel = choice.pick()
+        # the first call in a process loads (or compiles) the loop: not a timing
+        warm = bool(getattr(_rollouts, "overloads", True))
+        t0 = time.perf_counter()
         ret, disc, code, taken, last, end_disc = _call(
             _rollouts,
-            use_parallel(live.size, per_row, self.parallel),
+            parallel,
             st,
             words,
             tim,
@@ -316,6 +395,8 @@ class RolloutKernel:
             first_arr[live],
             limit,
         )
+        if choice is not None and warm:
+            choice.record(parallel, time.perf_counter() - t0, int(taken.sum()))
         failed = np.flatnonzero(code == S.CHAINING)
         if failed.size:
             i = int(failed[0])
