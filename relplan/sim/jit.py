@@ -23,11 +23,22 @@ leaves the kernel's cache alone. The check runs once per module and process, whe
 module's first function is decorated (a few milliseconds); commands that do not simulate
 never import numba.
 
+**Internal functions** (``njit(..., internal=True)``): numba gives every compiled function
+an entry point for Python callers, a wrapper that unboxes each argument; for the tree
+search's callees, whose arguments (the tree, the task, the wave, the relaxation) hold ~300
+arrays, generating and optimising that wrapper costs seconds of compile time per function,
+for a function Python never calls. ``internal=True`` compiles without it (numba's
+``no_cpython_wrapper``). Compiled callers call it as usual; a Python caller (a test, say)
+gets the same function compiled a second time with a wrapper, on first use and not cached
+(numba's cache does not key on the wrapper: one file per function), rather than the crash
+numba would give calling a function without one.
+
 Without numba, :func:`njit` returns the function undecorated (plain Python, same results).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -35,6 +46,15 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+# The rollout kernel's parallel region runs on numba's OpenMP threading layer. GNU OpenMP's
+# threads spin-wait by default, between regions and at the barrier: with the other core
+# taken (the machine shared, another job) the spinning thread and the one it waits for
+# share a core, and mc at N = 100 took 5.4x the serial wall time and 8.7x its CPU (load
+# ~10); passive waiting made it 1.01x and 1.13x in the same conditions
+# (benchmarks/bench_threads.py --load-only). Set before numba starts its threads (when the
+# first parallel region runs); a value the user set is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 try:
     import numba
@@ -168,17 +188,43 @@ def _register(dispatcher: Any) -> Any:
     return dispatcher
 
 
-def njit(*args: Any, **kwargs: Any) -> Any:
+class Internal:
+    """A compiled function without a Python entry point (``njit(..., internal=True)``, see
+    the module docstring): compiled code calls ``dispatcher``; Python calls get a twin."""
+
+    def __init__(self, dispatcher: Any, options: dict[str, Any]):
+        self.dispatcher = dispatcher
+        self.py_func = dispatcher.py_func
+        self._options = options
+        self._twin: Any = None
+        functools.update_wrapper(self, self.py_func)
+
+    @property
+    def _numba_type_(self) -> Any:
+        # how numba types a global it meets in compiled code: as the dispatcher itself
+        return self.dispatcher._numba_type_
+
+    def __call__(self, *args: Any) -> Any:
+        if self._twin is None:
+            self._twin = numba.njit(**{**self._options, "cache": False})(self.py_func)
+        return self._twin(*args)
+
+
+def njit(*args: Any, internal: bool = False, **kwargs: Any) -> Any:
     """numba's ``njit`` (same arguments); with ``cache=True`` the cache is checked against
-    the sources first (see the module docstring). Without numba: the function itself."""
+    the sources first (see the module docstring); ``internal=True``: no Python entry point
+    (an :class:`Internal`). Without numba: the function itself."""
     if not HAVE_NUMBA:
         if args and callable(args[0]):
             return args[0]
         return lambda f: f
-    if args and callable(args[0]):
-        return _register(numba.njit(**kwargs)(args[0]))
 
     def decorate(f: Callable[..., Any]) -> Any:
-        return _register(numba.njit(*args, **kwargs)(f))
+        if not internal:
+            return _register(numba.njit(**kwargs)(f))
+        dispatcher = _register(numba.njit(**kwargs, no_cpython_wrapper=True)(f))
+        return Internal(dispatcher, kwargs)
 
+    if args and callable(args[0]):
+        return decorate(args[0])
     return decorate

@@ -118,3 +118,27 @@ def test_a_module_s_sources_are_what_it_imports_transitively() -> None:
     assert not any(n.startswith(("plan/", "cli/")) for n in kernel)
     search = names("plan/thts/search.py")  # `from relplan.sim import step as S` counts
     assert {"plan/thts/select.py", "sim/step.py", "sim/kernel.py"} <= search
+
+
+def test_an_internal_function_has_no_python_entry_point_and_still_serves_python() -> None:
+    import numpy as np
+
+    @jit.njit(internal=True)
+    def inner(a):
+        return a.sum() + 1.0
+
+    @jit.njit
+    def outer(a):
+        return inner(a) * 2.0
+
+    a = np.ones(3)
+    assert outer(a) == 8.0  # compiled code calls it
+    (sig,) = inner.dispatcher.signatures
+    wrapper = inner.dispatcher.overloads[sig].fndesc.llvm_cpython_wrapper_name
+    assert wrapper not in inner.dispatcher.inspect_llvm(sig)  # not generated
+    (outer_sig,) = outer.signatures
+    assert outer.overloads[outer_sig].fndesc.llvm_cpython_wrapper_name in outer.inspect_llvm(
+        outer_sig
+    )
+    assert inner(a) == 4.0  # a Python caller gets the twin with a wrapper, not a crash
+    assert inner.__name__ == "inner" and inner.py_func(a) == 4.0

@@ -135,7 +135,7 @@ def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
     tree.v[node] = best
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):  # pragma: no cover
     """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps."""
     for k in range(length - 1, -1, -1):

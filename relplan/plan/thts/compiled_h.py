@@ -141,7 +141,7 @@ def no_relaxed() -> Relaxed:
     )
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
@@ -188,7 +188,7 @@ def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - co
     return (declared * v_declared + proven * v_proven) / (declared + proven)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, internal=True)
 def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: no cover
     """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
     dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from

@@ -84,7 +84,7 @@ def any_running(timers):  # pragma: no cover - compiled
     return False
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
     random one; with ``ends`` each runs on until no activity runs): with the compiled

@@ -87,7 +87,7 @@ def _outcome_p(thr, r, k):  # pragma: no cover - compiled
     return hi - lo
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def dead_masses(
     rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
 ):  # pragma: no cover - compiled
