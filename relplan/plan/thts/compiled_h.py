@@ -223,7 +223,7 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     return 1.0, 0.0
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
     (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
