@@ -69,7 +69,7 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
-    rk = risk_tables(st, on=risk)
+    rk = risk_tables(st, heuristic.dead_tables, on=risk)
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
@@ -123,7 +123,7 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
         h.params,
         np.array([-1]),
         no.copy(),
-        risk_tables(st, on=True),
+        risk_tables(st, t, on=True),
         t,
         sc,
         t,
@@ -154,6 +154,11 @@ def no_relaxed() -> Relaxed:
         timers=np.zeros(1),
         save_w=np.zeros(1, dtype=np.uint64),
         save_t=np.zeros(1),
+        neg_of=np.full(1, -1, dtype=np.int64),
+        run_of=np.full(1, -1, dtype=np.int64),
+        reach=np.zeros(1, dtype=np.bool_),
+        queue=np.zeros(1, dtype=np.int64),
+        unsat=np.zeros(1, dtype=np.int64),
     )
     return Relaxed(
         tables,
@@ -174,7 +179,7 @@ def no_relaxed() -> Relaxed:
     )
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
@@ -221,7 +226,7 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     return 1.0, 0.0
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
     (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
@@ -244,7 +249,7 @@ def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
     return False, (1.0 - ok) * v_dead, ok
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def queue_terms(rx, st, words, timers, facts, ftimers, steps, mix):  # pragma: no cover
     """(dead, base, mult) for a state valued by a Python heuristic: the value is
     ``base + mult · V̂`` (``dead``: known without ``V̂``, ``base`` alone). Without a
@@ -278,7 +283,7 @@ def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - co
     return (declared * v_declared + proven * v_proven) / (declared + proven)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, internal=True)
 def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: no cover
     """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
     dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from
