@@ -12,7 +12,10 @@ it is labelled solved with the dead-end value, and no trial simulates under it a
 Other heuristics (learned ridge models, the exact table, plugins) go through the Python
 protocol once per wave (:mod:`.search`). :class:`Relaxed` bundles the arguments; without
 a relaxed heuristic the search gets :func:`no_relaxed`'s stand-in of the same types
-(``code < 0``: not used).
+(``code < 0``: not used). A Python heuristic still gets the risk of running activities
+and h_max's dead-end labels (:func:`risk_only`, :func:`learned_terms`), and can be mixed
+with a relaxation compiled beside it (:func:`queue_terms`): every value the search queues
+for Python is ``base + mult · V̂``, the compiled parts in ``base`` and ``mult``.
 """
 
 from __future__ import annotations
@@ -176,7 +179,7 @@ def no_relaxed() -> Relaxed:
     )
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
@@ -223,7 +226,7 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     return 1.0, 0.0
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
     (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
@@ -246,6 +249,29 @@ def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
     return False, (1.0 - ok) * v_dead, ok
 
 
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
+def queue_terms(rx, st, words, timers, facts, ftimers, steps, mix):  # pragma: no cover
+    """(dead, base, mult) for a state valued by a Python heuristic: the value is
+    ``base + mult · V̂`` (``dead``: known without ``V̂``, ``base`` alone). Without a
+    compiled relaxation (``rx.code < 0``) :func:`learned_terms`. With one beside the
+    Python heuristic (the default planner's h_add under a learned one) the two are mixed,
+    ``mix`` the learned value's weight::
+
+        V = (1 - mix) · V_relaxed + mix · (P_ok · V̂ + (1 - P_ok) · V_dead)
+
+    ``V_relaxed`` the relaxation's value with the risk weighed (:func:`relaxed_value`),
+    so the risk enters both parts alike; a state the relaxation proves dead is ``dead``."""
+    if rx.code[0] < 0:
+        return learned_terms(rx, st, words, timers, facts, ftimers, steps)
+    hv, dead = relaxed_value(rx, st, words, timers, facts, ftimers, steps)
+    if dead:
+        return True, hv, 0.0
+    ok, v_dead = 1.0, 0.0
+    if rx.risk.on[0]:
+        ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
+    return False, (1.0 - mix) * hv + mix * (1.0 - ok) * v_dead, mix * ok
+
+
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
 def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - compiled
     """The value of the dead ends an activity's end leads to, declared ones (the WAIT that
@@ -257,7 +283,7 @@ def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - co
     return (declared * v_declared + proven * v_proven) / (declared + proven)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, internal=True)
 def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: no cover
     """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
     dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from
