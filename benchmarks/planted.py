@@ -184,6 +184,23 @@ BUGS = {
             "",
             ("tests/plan/test_thts_durations.py",),
         ),
+        # issue 14: deadline activities in the initialisation and the risk
+        Bug(
+            "thts-ends-deadline",
+            "the initial samples wait until no activity runs, a deadline's end too",
+            "relplan/plan/thts/init.py",
+            "before[s] <= soonest + EPS",
+            "True",
+            ("tests/plan/test_thts_deadline.py",),
+        ),
+        Bug(
+            "thts-risk-clock",
+            "the risk of running activities counts ends the goal may come before",
+            "relplan/plan/thts/risk.py",
+            "if q <= 0.0 or timers[s] > soonest + EPS:",
+            "if q <= 0.0:",
+            ("tests/plan/test_thts_deadline.py",),
+        ),
     )
 }
 

@@ -66,7 +66,13 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
-    rk = risk_tables(st, on=risk)
+    # the goal's earliest time (h_max on the "time" metric): ends after it are deadlines
+    # the search may beat, not outcomes to sample or risks to weigh (init.py, risk.py)
+    det = heuristic.determinisation
+    clock = heuristic.time_tables
+    if clock is None and det.has_durations:
+        clock = compile_relaxed(heuristic.task, "time", det, "ignore")
+    rk = risk_tables(st, t, on=risk, clock=clock)
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
@@ -121,6 +127,10 @@ def no_relaxed() -> Relaxed:
         timers=np.zeros(1),
         save_w=np.zeros(1, dtype=np.uint64),
         save_t=np.zeros(1),
+        q=np.zeros((2, 1)),
+        clock_on=no.copy(),
+        clock=tables,
+        clock_scratch=sc,
     )
     return Relaxed(
         tables,

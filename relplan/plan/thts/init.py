@@ -15,12 +15,18 @@ decides nothing yet, its outcome is drawn when the activity ends, by the world r
 later WAIT fires; the relaxation behind ``V̂`` (the all-outcomes determinisation) takes
 the best outcome for granted, so ``r + γ V̂(s')`` rates a start whose activity may break
 something for good as high as a safe one, and the trials seldom get to the WAIT that
-would tell (other decisions can always come first). The same holds for
-every state with an activity running, whatever decision is valued there: ``V̂`` is as
-blind to the risk of an activity started earlier. So the sample goes on with WAITs until
-no activity runs (at most one WAIT per activity slot), and ``Q₀`` is the return of the
-whole sample plus ``V̂`` of where it ended: the first step of a durative decision is its
-start *and* its end, as the first step of an instant one is its outcome.
+would tell (other decisions can always come first). The same holds for an activity
+started earlier, whatever decision is valued: ``V̂`` is as blind to its risk. So the
+sample goes on with WAITs (at most one per activity slot) until the activities it
+started have ended, and those that were running and end before the goal can come (no
+later than its earliest time from the node, h_max on the time relaxation; every one
+without that relaxation), and ``Q₀`` is the return of the whole sample plus ``V̂`` of
+where it ended: the first step of a durative decision is its start *and* its end, as the
+first step of an instant one is its outcome. An activity already running that ends after
+the goal's earliest time is a deadline (dinner at 8, say): the decisions after this one
+may beat it, so the sample does not wait for it. Waiting until *no* activity ran, as it
+did at first, valued every decision under a deadline as the dead end at the deadline's
+end (an unseen kitchen: 0.40 of 30 episodes, 1.00 now; docs/planners.md).
 
 **Risk** (``risk``, :mod:`.risk`): sampled ends see a risk of 0.2 once in five per
 sample, and the max over a node's decisions then picks the decision whose samples missed
@@ -44,10 +50,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from relplan.plan.relaxation import H_MAX, evaluate_in
 from relplan.plan.thts.compiled_h import relaxed_value, wait_risk
-from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node
+from relplan.plan.thts.step import DEAD_END, RUNNING, STUCK, copy_into, step_node, unpack
 from relplan.plan.thts.tree import add_chance_nodes, state_hash
 from relplan.sim.jit import njit
+from relplan.sim.reference import EPS
 from relplan.sim.step import applicable_list, stream_key
 
 INIT_NONE = 0
@@ -84,6 +92,20 @@ def any_running(timers):  # pragma: no cover - compiled
     return False
 
 
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def waits_for(timers, before, elapsed, soonest):  # pragma: no cover - compiled
+    """An activity the sample waits for still runs: one the sample started (a timer slot
+    that is set and was not running in the node's state ``before``, or ran out and was set
+    again: more time left than it had then, less the ``elapsed`` time), or one that was
+    running and ends no later than ``soonest``, the goal's earliest time from the node."""
+    for s in range(timers.size):
+        if timers[s] > 0.0 and (
+            timers[s] > before[s] - elapsed + EPS or before[s] <= soonest + EPS
+        ):
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True, _nrt=False)
 def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
@@ -102,6 +124,13 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
     gamma = st.gamma
     cap = st.n_timers + 1  # WAITs of one sample: every activity slot can end once
     seen_h, seen_v, seen_steps = wv.seen_h, wv.seen_v, wv.seen_steps  # (samples,) each
+    # the goal's earliest time from the node (h_max on the time relaxation; inf without
+    # it): an activity already running that ends later is a deadline the decisions below
+    # may beat, not an outcome to wait for
+    soonest = np.inf
+    if ends and st.has_wait and rx.risk.clock_on[0] and any_running(tree.timers[node]):
+        unpack(st, tree.words[node], tree.timers[node], wv.f_row, wv.f_timers)
+        soonest = evaluate_in(rx.risk.clock, rx.risk.clock_scratch, wv.f_row, wv.f_timers, H_MAX)
     for j in range(tree.cn0[node], tree.cn0[node] + tree.ncn[node]):
         a = tree.c_action[j]
         e0 = wv.n_e[0]
@@ -139,7 +168,11 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # p
             steps += 1
             if ends and st.has_wait:
                 waits = 0
-                while flag == RUNNING and waits < cap and any_running(rt):
+                while (
+                    flag == RUNNING
+                    and waits < cap
+                    and waits_for(rt, tree.timers[node], elapsed, soonest)
+                ):
                     waits += 1
                     # declared dead ends only: an h_max test per outcome in every sample is
                     # too dear; undeclared ones are valued at the sample's end

@@ -27,6 +27,16 @@ decision to the horizon and the dead-end cost); the masses split ``1 - P_ok`` in
 proportion to the two kinds of ``q_i``. The outcome's own chaining (rules reacting to
 it) is not followed, and an activity's own length and the discount before its end are
 ignored: this values the risk, not the time.
+
+**Deadlines.** An end is a risk the planner runs only if it comes before the goal can:
+a deadline (an activity running from the start whose end makes the task late, a dead
+end) is certain to end badly from every state short of the goal, but the goal reached
+first ends the episode before it. So an end later than the goal's earliest time (h_max on
+the time relaxation, ``RiskTables.clock``: a lower bound, so an end that counts is one
+not even the relaxation beats) is left out of ``P_ok`` at a leaf; a WAIT's own ends
+(``next_only``) always count, since it ends them now. Without that, every leaf under a
+deadline was valued as the dead end, and the search was blind wherever its trials did
+not reach the goal.
 """
 
 from __future__ import annotations
@@ -35,7 +45,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.relaxation import H_MAX, evaluate_in
+from relplan.plan.relaxation import H_MAX, RelaxedTables, Scratch, evaluate_in, new_scratch
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.reference import EPS
@@ -43,7 +53,8 @@ from relplan.sim.step import StepTask, holds, is_dead_end, is_goal
 
 
 class RiskTables(NamedTuple):
-    """For each timer slot, the world rules its ``Terminate`` fact triggers (CSR)."""
+    """For each timer slot, the world rules its ``Terminate`` fact triggers (CSR), and the
+    time relaxation that tells which ends the goal may come before."""
 
     on: np.ndarray  # (1,) bool: value the risk at all
     proven: np.ndarray  # (1,) bool: also test the outcomes with h_max (undeclared dead ends)
@@ -53,11 +64,23 @@ class RiskTables(NamedTuple):
     timers: np.ndarray  # (T,) float64 scratch
     save_w: np.ndarray  # (W,) uint64 scratch: a state before a WAIT (init's resampling)
     save_t: np.ndarray  # (T,) float64
+    q: np.ndarray  # (2, T) float64 scratch: each end's declared / proven dead-end chance
+    clock_on: np.ndarray  # (1,) bool: ends after the goal's earliest time do not count
+    clock: RelaxedTables  # the relaxation on the "time" metric (h_max: that earliest time)
+    clock_scratch: Scratch
 
 
-def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTables:
+def risk_tables(
+    st: StepTask,
+    stand_in: RelaxedTables,
+    on: bool = True,
+    proven: bool = True,
+    clock: RelaxedTables | None = None,
+) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
-    triggered by a ``Terminate`` fact has that fact as its trigger bit)."""
+    triggered by a ``Terminate`` fact has that fact as its trigger bit). ``clock``: the
+    task's relaxation on the "time" metric (None: no goal time is known and every end
+    counts, whenever it comes; ``stand_in``, tables of the same type, then fills the slot)."""
     ptr = np.zeros(st.n_timers + 1, dtype=np.int64)
     rules: list[int] = []
     for s in range(st.n_timers):
@@ -66,6 +89,7 @@ def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTable
             if int(st.trig_word[r]) == w and st.trig_bit[r] == b:
                 rules.append(r)
         ptr[s + 1] = len(rules)
+    tables = clock if clock is not None else stand_in
     return RiskTables(
         on=np.array([on and len(rules) > 0]),
         proven=np.array([proven]),
@@ -75,6 +99,10 @@ def risk_tables(st: StepTask, on: bool = True, proven: bool = True) -> RiskTable
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
+        q=np.zeros((2, max(st.n_timers, 1))),
+        clock_on=np.array([clock is not None]),
+        clock=tables,
+        clock_scratch=new_scratch(tables),
     )
 
 
@@ -95,18 +123,20 @@ def dead_masses(
     module docstring); ``facts``/``ftimers`` are (F,) work rows for the h_max test. With
     ``next_only`` only the activities the next WAIT ends count (those with the least time
     left); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
-    only (no h_max test, which costs a relaxation per outcome)."""
+    only (no h_max test, which costs a relaxation per outcome). Otherwise, with the clock
+    tables, an end later than the goal's earliest time does not count (the module
+    docstring's deadlines); that costs one h_max, only where some end is a dead end."""
     wait = np.inf
     for s in range(st.n_timers):
         if timers[s] > 0.0 and (words[st.timer_word[s]] & st.timer_bit[s]) != np.uint64(0):
             wait = min(wait, timers[s])
-    ok = 1.0
-    q_dec_all = 0.0
-    q_pro_all = 0.0
     w1, w2 = rk.words[0], rk.words[1]
     t2 = rk.timers
     T = st.n_timers
+    any_q = False
     for s in range(T):
+        rk.q[0, s] = 0.0
+        rk.q[1, s] = 0.0
         if timers[s] <= 0.0 or (words[st.timer_word[s]] & st.timer_bit[s]) == np.uint64(0):
             continue
         if next_only and timers[s] - wait > EPS:
@@ -152,11 +182,27 @@ def dead_masses(
                     q_pro += p
             keep_dec *= 1.0 - q_dec
             keep_pro *= 1.0 - q_pro
-        q = 1.0 - keep_dec * keep_pro
-        if q <= 0.0:
+        rk.q[0, s] = 1.0 - keep_dec
+        rk.q[1, s] = 1.0 - keep_pro
+        any_q = any_q or keep_dec * keep_pro < 1.0
+    if not any_q:
+        return 1.0, 0.0, 0.0, wait
+    # an end the goal may come before (it ends later than the goal's earliest time in the
+    # time relaxation, h_max: a lower bound) is a deadline the planner can beat, not a
+    # risk it runs; the next WAIT's own ends always come first
+    soonest = np.inf
+    if not next_only and rk.clock_on[0]:
+        unpack(st, words, timers, facts, ftimers)
+        soonest = evaluate_in(rk.clock, rk.clock_scratch, facts, ftimers, H_MAX)
+    ok = 1.0
+    q_dec_all = 0.0
+    q_pro_all = 0.0
+    for s in range(T):
+        q_dec_s = rk.q[0, s]
+        q_pro_s = rk.q[1, s]
+        q = 1.0 - (1.0 - q_dec_s) * (1.0 - q_pro_s)
+        if q <= 0.0 or timers[s] > soonest + EPS:
             continue
-        q_dec_s = 1.0 - keep_dec
-        q_pro_s = 1.0 - keep_pro
         ok *= 1.0 - q
         q_dec_all += q_dec_s
         q_pro_all += q_pro_s
