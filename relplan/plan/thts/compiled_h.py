@@ -67,11 +67,12 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
     # the goal's earliest time (h_max on the "time" metric): ends after it are deadlines
-    # the search may beat, not outcomes to sample or risks to weigh (init.py, risk.py)
+    # the search may beat, not outcomes to sample or risks to weigh (init.py, risk.py).
+    # Not-facts compiled: an agent or item busy in a running activity is free again only
+    # at its end, else an instant way round it (ignoring the busy) would put the goal's
+    # time before every end and no risk would count
     det = heuristic.determinisation
-    clock = heuristic.time_tables
-    if clock is None and det.has_durations:
-        clock = compile_relaxed(heuristic.task, "time", det, "ignore")
+    clock = compile_relaxed(heuristic.task, "time", det, "compile") if det.has_durations else None
     rk = risk_tables(st, t, on=risk, clock=clock)
     st_, stt = t, tt
     if rk.on[0]:
