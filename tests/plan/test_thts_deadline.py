@@ -1,7 +1,7 @@
 """thts with a deadline: an activity running from the start state whose end is a dead end
 unless the goal comes first. The initial samples wait for the ends of what the valued
 decision started, not for the deadline's (relplan.plan.thts.init); the risk of running
-activities leaves out the ends the goal may come before (relplan.plan.thts.risk)."""
+activities leaves out the ends that the goal may come before (relplan.plan.thts.risk)."""
 
 from __future__ import annotations
 
@@ -77,15 +77,13 @@ def _soup_done(task, planner):
     return w, t
 
 
-@pytest.mark.parametrize(("dinner", "dead"), [(5.0, False), (3.0, True)])
-def test_a_deadline_counts_as_a_risk_only_when_the_goal_cannot_come_first(dinner, dead):
-    # at time 2 the pie needs 2 more units. Dinner at 5 (3 left): the goal can come first,
-    # the value is the relaxation's (cook, WAIT, 2 time units: 96). Dinner at 3 (1 left):
-    # not even the time relaxation gets there in time, so dinner's end is a certain dead
-    # end: the WAIT that reveals it pays its step, its time (1) and the dead-end cost
-    task, planner = _planner(dinner, risk=True)
+def test_a_leaf_under_a_deadline_the_goal_can_beat_is_not_a_dead_end():
+    # at time 2 the pie needs 2 more units and dinner is 3 away: the value is the
+    # relaxation's (cook, WAIT, 2 time units: 96), not the dead end dinner's end would be
+    # in the state as it is (risk.py's avoidable ends)
+    task, planner = _planner(5.0, risk=True)
     w, t = _soup_done(task, planner)
     f = np.zeros(task.n_facts, dtype=bool)
     v, proven = relaxed_value(planner.rx, planner.st, w, t, f, np.zeros(f.size), 2)
     assert not proven
-    assert v == pytest.approx(-1.0 - 1.0 - 100.0 if dead else 96.0)
+    assert v == pytest.approx(96.0)

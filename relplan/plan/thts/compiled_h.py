@@ -66,14 +66,7 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
-    # the goal's earliest time (h_max on the "time" metric): ends after it are deadlines
-    # the search may beat, not outcomes to sample or risks to weigh (init.py, risk.py).
-    # Not-facts compiled: an agent or item busy in a running activity is free again only
-    # at its end, else an instant way round it (ignoring the busy) would put the goal's
-    # time before every end and no risk would count
-    det = heuristic.determinisation
-    clock = compile_relaxed(heuristic.task, "time", det, "compile") if det.has_durations else None
-    rk = risk_tables(st, t, on=risk, clock=clock)
+    rk = risk_tables(st, heuristic.dead_tables, on=risk, clock=clock_for(heuristic))
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
@@ -105,6 +98,48 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     )
 
 
+def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
+    """For a heuristic the search cannot compile (its values come from Python once per
+    wave; ``code`` -1): the relaxation the risk needs alongside it, h_max with not-facts
+    compiled (the dead ends of running activities' ends, and new nodes' dead-end labels:
+    ``risk.proven``), the risk tables (``risk.on`` where some activity's end fires a rule)
+    and the task's value parameters (a proven dead end's value). :func:`learned_terms`
+    reads it where the search queues a state for the Python heuristic."""
+    h = RelaxedHeuristic(task, "hmax")  # negative preconditions compiled (h_max's default)
+    t = h.dead_tables
+    sc = new_scratch(t)
+    no = np.array([False])
+    return Relaxed(
+        t,
+        sc,
+        t,
+        sc,
+        t,
+        sc,
+        no,
+        h.params,
+        np.array([-1]),
+        no.copy(),
+        risk_tables(st, t, on=True, clock=clock_for(h)),
+        t,
+        sc,
+        t,
+        sc,
+    )
+
+
+def clock_for(heuristic: RelaxedHeuristic) -> RelaxedTables | None:
+    """The goal's earliest time from a state: the task's relaxation on the "time" metric
+    (h_max on it; None when nothing takes time). Ends after it are deadlines the search
+    may beat, not outcomes to wait for (init.py). Not-facts compiled: an agent or item
+    busy in a running activity is free again only at its end; with them ignored, an
+    instant way round it would put the goal's time before every end."""
+    det = heuristic.determinisation
+    if not det.has_durations:
+        return None
+    return compile_relaxed(heuristic.task, "time", det, "compile")
+
+
 @lru_cache(maxsize=1)
 def _stand_in() -> tuple[RelaxedTables, ValueParams]:
     from relplan.ground import ground
@@ -128,7 +163,11 @@ def no_relaxed() -> Relaxed:
         timers=np.zeros(1),
         save_w=np.zeros(1, dtype=np.uint64),
         save_t=np.zeros(1),
-        q=np.zeros((2, 1)),
+        neg_of=np.full(1, -1, dtype=np.int64),
+        run_of=np.full(1, -1, dtype=np.int64),
+        reach=np.zeros(1, dtype=np.bool_),
+        queue=np.zeros(1, dtype=np.int64),
+        unsat=np.zeros(1, dtype=np.int64),
         clock_on=no.copy(),
         clock=tables,
         clock_scratch=sc,
@@ -180,12 +219,46 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
             h_time = evaluate_in(rx.time_tables, rx.time_scratch, facts, ftimers, rx.code[0])
     v = value_of(rx.params, h, h_time, steps)
     if rx.risk.on[0] and np.isfinite(h):
-        ok, declared, proven, wait = dead_masses(
-            rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
-        )
+        ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
         if ok < 1.0:
-            v = ok * v + (1.0 - ok) * _dead_value(rx, st, declared, proven, wait, steps)
+            v = ok * v + (1.0 - ok) * v_dead
     return v, np.isinf(h)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(P_ok, V_dead) of the state: the chance that no running activity ends in a dead end
+    and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
+    ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
+    ok, declared, proven, wait = dead_masses(
+        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
+    )
+    if ok < 1.0:
+        return ok, _dead_value(rx, st, declared, proven, wait, steps)
+    return 1.0, 0.0
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
+    (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
+    (``rx.risk.on``: :func:`risk_only`'s relaxation) a state h_max proves dead is
+    ``dead`` with the dead-end value as ``base`` (``V̂`` not asked for), and otherwise the
+    risk of its running activities is weighed as for a relaxation's value::
+
+        V = P_ok · V̂ + (1 - P_ok) · V_dead
+
+    Without :func:`risk_only`'s relaxation (``risk.proven`` False: :func:`no_relaxed`):
+    (False, 0, 1), ``V̂`` as it is."""
+    if not rx.risk.proven[0]:
+        return False, 0.0, 1.0
+    unpack(st, words, timers, facts, ftimers)
+    if np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, facts, ftimers, np.int64(H_MAX))):
+        return True, value_of(rx.params, np.inf, 0.0, steps), 0.0
+    if not rx.risk.on[0]:
+        return False, 0.0, 1.0
+    ok, v_dead = end_risk(rx, st, words, timers, facts, ftimers, steps)
+    return False, (1.0 - ok) * v_dead, ok
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")

@@ -28,15 +28,18 @@ proportion to the two kinds of ``q_i``. The outcome's own chaining (rules reacti
 it) is not followed, and an activity's own length and the discount before its end are
 ignored: this values the risk, not the time.
 
-**Deadlines.** An end is a risk the planner runs only if it comes before the goal can:
-a deadline (an activity running from the start whose end makes the task late, a dead
-end) is certain to end badly from every state short of the goal, but the goal reached
-first ends the episode before it. So an end later than the goal's earliest time (h_max on
-the time relaxation, ``RiskTables.clock``: a lower bound, so an end that counts is one
-not even the relaxation beats) is left out of ``P_ok`` at a leaf; a WAIT's own ends
-(``next_only``) always count, since it ends them now. Without that, every leaf under a
-deadline was valued as the dead end, and the search was blind wherever its trials did
-not reach the goal.
+**Avoidable ends.** An end that is a dead end *in the state as it is* may be harmless by
+the time it comes: a storm (an activity running from the start) that wrecks every box
+still on the ship, a dinner that ends the episode unless the dishes are done. Counting
+such an end as if it came now would value every state as lost. So, away from the next
+WAIT (where the end does come now and the mass is exact), an outcome counts only if it
+is still fatal after everything else the relaxation can do before it: the closure of the
+state without the activity (deletes ignored, the activity's own end excluded), with the
+outcome applied on top, must leave the goal unreachable (h_max = inf; for a declared dead
+end, the goal must not be in it). A van that breaks down with a parcel on board is
+fatal however the others move; the storm is not, as long as the boxes can be lifted
+first. The relaxation is optimistic here as everywhere: the time left before the end is
+not weighed, and the WAIT that reaches it values the rest exactly.
 """
 
 from __future__ import annotations
@@ -45,7 +48,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.relaxation import H_MAX, RelaxedTables, Scratch, evaluate_in, new_scratch
+from relplan.plan.relaxation import (
+    H_MAX,
+    RelaxedTables,
+    Scratch,
+    evaluate_in,
+    explore,
+    new_scratch,
+    set_state,
+)
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.reference import EPS
@@ -53,8 +64,7 @@ from relplan.sim.step import StepTask, holds, is_dead_end, is_goal
 
 
 class RiskTables(NamedTuple):
-    """For each timer slot, the world rules its ``Terminate`` fact triggers (CSR), and the
-    time relaxation that tells which ends the goal may come before."""
+    """For each timer slot, the world rules its ``Terminate`` fact triggers (CSR)."""
 
     on: np.ndarray  # (1,) bool: value the risk at all
     proven: np.ndarray  # (1,) bool: also test the outcomes with h_max (undeclared dead ends)
@@ -64,23 +74,33 @@ class RiskTables(NamedTuple):
     timers: np.ndarray  # (T,) float64 scratch
     save_w: np.ndarray  # (W,) uint64 scratch: a state before a WAIT (init's resampling)
     save_t: np.ndarray  # (T,) float64
-    q: np.ndarray  # (2, T) float64 scratch: each end's declared / proven dead-end chance
-    clock_on: np.ndarray  # (1,) bool: ends after the goal's earliest time do not count
-    clock: RelaxedTables  # the relaxation on the "time" metric (h_max: that earliest time)
+    # the avoidable-end test (module docstring), on the dead-end relaxation's extended facts
+    neg_of: np.ndarray  # (F,) int64: the not-fact of each task fact, -1: none
+    run_of: np.ndarray  # (F,) int64: the running fact of each activity fact, -1: none
+    reach: np.ndarray  # (F_ext,) bool scratch: the closure
+    queue: np.ndarray  # (F_ext,) int64 scratch
+    unsat: np.ndarray  # (O,) int64 scratch
+    # the goal's earliest time from a state, h_max on the "time" metric (init.py's samples
+    # do not wait for a running activity that ends later: a deadline to beat)
+    clock_on: np.ndarray  # (1,) bool
+    clock: RelaxedTables
     clock_scratch: Scratch
 
 
 def risk_tables(
     st: StepTask,
-    stand_in: RelaxedTables,
+    dead: RelaxedTables | None = None,
     on: bool = True,
     proven: bool = True,
     clock: RelaxedTables | None = None,
 ) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
-    triggered by a ``Terminate`` fact has that fact as its trigger bit). ``clock``: the
-    task's relaxation on the "time" metric (None: no goal time is known and every end
-    counts, whenever it comes; ``stand_in``, tables of the same type, then fills the slot)."""
+    triggered by a ``Terminate`` fact has that fact as its trigger bit); ``dead``: the
+    dead-end relaxation the avoidable-end test closes states on (None: risk off);
+    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot)."""
+    slot = clock if clock is not None else dead
+    if slot is None:
+        raise ValueError("risk_tables needs the dead-end or the clock relaxation")
     ptr = np.zeros(st.n_timers + 1, dtype=np.int64)
     rules: list[int] = []
     for s in range(st.n_timers):
@@ -89,9 +109,16 @@ def risk_tables(
             if int(st.trig_word[r]) == w and st.trig_bit[r] == b:
                 rules.append(r)
         ptr[s + 1] = len(rules)
-    tables = clock if clock is not None else stand_in
+    neg_of = np.full(max(st.n_facts, 1), -1, dtype=np.int64)
+    run_of = np.full(max(st.n_facts, 1), -1, dtype=np.int64)
+    n_ext, n_ops = 1, 1
+    if dead is not None:
+        n_ext, n_ops = dead.n_ext, max(dead.op_npre.shape[0], 1)
+        nn = dead.neg_src.shape[0]
+        neg_of[dead.neg_src] = dead.n_facts + np.arange(nn)
+        run_of[dead.run_src] = dead.n_facts + nn + np.arange(dead.run_src.shape[0])
     return RiskTables(
-        on=np.array([on and len(rules) > 0]),
+        on=np.array([on and dead is not None and len(rules) > 0]),
         proven=np.array([proven]),
         ptr=ptr,
         rules=np.array(rules, dtype=np.int64),
@@ -99,10 +126,14 @@ def risk_tables(
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
-        q=np.zeros((2, max(st.n_timers, 1))),
+        neg_of=neg_of,
+        run_of=run_of,
+        reach=np.zeros(n_ext, dtype=np.bool_),
+        queue=np.zeros(n_ext, dtype=np.int64),
+        unsat=np.zeros(n_ops, dtype=np.int64),
         clock_on=np.array([clock is not None]),
-        clock=tables,
-        clock_scratch=new_scratch(tables),
+        clock=slot,
+        clock_scratch=new_scratch(slot),
     )
 
 
@@ -116,27 +147,107 @@ def _outcome_p(thr, r, k):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False)
+def _close(t, reach, queue, unsat):  # pragma: no cover - compiled
+    """``reach`` (extended facts) closed under the relaxation's operators, deletes ignored."""
+    n = 0
+    for f in range(t.n_ext):
+        if reach[f]:
+            queue[n] = f
+            n += 1
+    npre, add_ptr, add = t.op_npre, t.op_add_ptr, t.op_add
+    use_ptr, use = t.fact_op_ptr, t.fact_op
+    for o in range(npre.shape[0]):
+        unsat[o] = npre[o]
+    free = t.free_ops
+    for i in range(free.shape[0]):
+        o = free[i]
+        for j in range(add_ptr[o], add_ptr[o + 1]):
+            if not reach[add[j]]:
+                reach[add[j]] = True
+                queue[n] = add[j]
+                n += 1
+    head = 0
+    while head < n:  # every fact is queued once
+        f = queue[head]
+        head += 1
+        for k in range(use_ptr[f], use_ptr[f + 1]):
+            o = use[k]
+            unsat[o] -= 1
+            if unsat[o] == 0:
+                for j in range(add_ptr[o], add_ptr[o + 1]):
+                    if not reach[add[j]]:
+                        reach[add[j]] = True
+                        queue[n] = add[j]
+                        n += 1
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers):  # pragma: no cover
+    """``rk.reach``: what the relaxation ``dt`` reaches from the state without the
+    activity of timer ``slot`` (its end excluded: only the outcome under test ends it)."""
+    unpack(st, words, timers, facts, ftimers)
+    a = st.timer_fact[slot]
+    facts[a] = False
+    ftimers[a] = 0.0
+    set_state(dt, ds, facts, ftimers)
+    for f in range(dt.n_ext):
+        rk.reach[f] = ds.true0[f]
+    _close(dt, rk.reach, rk.queue, rk.unsat)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _still_fatal(rk, st, dt, ds, e, ftimers, declared):  # pragma: no cover - compiled
+    """Whether outcome ``e`` (an effect row), applied on top of the closure in
+    ``rk.reach``, still leaves the goal out of reach: h_max = inf, or for a declared dead
+    end (which ends the episode there) the goal not already in the closure."""
+    true0 = ds.true0
+    for f in range(dt.n_ext):
+        true0[f] = rk.reach[f]
+    for f in range(st.n_facts):
+        w, b = f >> 6, np.uint64(1) << np.uint64(f & 63)
+        if st.eff_add[e, w] & b:
+            true0[f] = True
+            if rk.neg_of[f] >= 0:
+                true0[rk.neg_of[f]] = False
+        elif st.eff_del[e, w] & b:
+            true0[f] = False
+            if rk.neg_of[f] >= 0:
+                true0[rk.neg_of[f]] = True
+            if rk.run_of[f] >= 0:
+                true0[rk.run_of[f]] = False
+    for x in range(st.st_ptr[e], st.st_ptr[e + 1]):
+        a = st.timer_fact[st.st_slot[x]]
+        if rk.run_of[a] >= 0:
+            true0[rk.run_of[a]] = True
+    if declared:
+        for i in range(dt.goal.shape[0]):
+            if not true0[dt.goal[i]]:
+                return True
+        return False
+    return np.isinf(explore(dt, ds, ftimers, False))
+
+
+@njit(cache=True, nogil=True, _nrt=False)
 def dead_masses(
     rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
 ):  # pragma: no cover - compiled
     """(P_ok, mass_declared, mass_proven, wait) of the state ``words``/``timers`` (see the
     module docstring); ``facts``/``ftimers`` are (F,) work rows for the h_max test. With
     ``next_only`` only the activities the next WAIT ends count (those with the least time
-    left); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
-    only (no h_max test, which costs a relaxation per outcome). Otherwise, with the clock
-    tables, an end later than the goal's earliest time does not count (the module
-    docstring's deadlines); that costs one h_max, only where some end is a dead end."""
+    left), and as they are; otherwise an end counts only if it is not avoidable (module
+    docstring); ``wait`` is that time (inf: nothing runs). ``proven`` False: declared dead ends
+    only (no h_max test, which costs a relaxation per outcome)."""
     wait = np.inf
     for s in range(st.n_timers):
         if timers[s] > 0.0 and (words[st.timer_word[s]] & st.timer_bit[s]) != np.uint64(0):
             wait = min(wait, timers[s])
+    ok = 1.0
+    q_dec_all = 0.0
+    q_pro_all = 0.0
     w1, w2 = rk.words[0], rk.words[1]
     t2 = rk.timers
     T = st.n_timers
-    any_q = False
     for s in range(T):
-        rk.q[0, s] = 0.0
-        rk.q[1, s] = 0.0
         if timers[s] <= 0.0 or (words[st.timer_word[s]] & st.timer_bit[s]) == np.uint64(0):
             continue
         if next_only and timers[s] - wait > EPS:
@@ -148,6 +259,7 @@ def dead_masses(
         w1[st.term_word[s]] |= st.term_bit[s]
         keep_dec = 1.0  # chance that no rule of this end gives a declared / proven dead end
         keep_pro = 1.0
+        closed = next_only  # the closure without this activity, for the avoidable-end test
         for j in range(rk.ptr[s], rk.ptr[s + 1]):
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
@@ -166,7 +278,15 @@ def dead_masses(
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
                 if is_dead_end(st, w2):
-                    q_dec += p
+                    if not next_only and not closed:
+                        _close_without(
+                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
+                        )
+                        closed = True
+                    if next_only or _still_fatal(
+                        rk, st, dead_tables, dead_scratch, e, ftimers, True
+                    ):
+                        q_dec += p
                     continue
                 if not (proven and rk.proven[0]):
                     continue
@@ -179,30 +299,22 @@ def dead_masses(
                     t2[st.st_slot[x]] = st.st_dur[x]
                 unpack(st, w2, t2, facts, ftimers)
                 if np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
-                    q_pro += p
+                    if not next_only and not closed:
+                        _close_without(
+                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
+                        )
+                        closed = True
+                    if next_only or _still_fatal(
+                        rk, st, dead_tables, dead_scratch, e, ftimers, False
+                    ):
+                        q_pro += p
             keep_dec *= 1.0 - q_dec
             keep_pro *= 1.0 - q_pro
-        rk.q[0, s] = 1.0 - keep_dec
-        rk.q[1, s] = 1.0 - keep_pro
-        any_q = any_q or keep_dec * keep_pro < 1.0
-    if not any_q:
-        return 1.0, 0.0, 0.0, wait
-    # an end the goal may come before (it ends later than the goal's earliest time in the
-    # time relaxation, h_max: a lower bound) is a deadline the planner can beat, not a
-    # risk it runs; the next WAIT's own ends always come first
-    soonest = np.inf
-    if not next_only and rk.clock_on[0]:
-        unpack(st, words, timers, facts, ftimers)
-        soonest = evaluate_in(rk.clock, rk.clock_scratch, facts, ftimers, H_MAX)
-    ok = 1.0
-    q_dec_all = 0.0
-    q_pro_all = 0.0
-    for s in range(T):
-        q_dec_s = rk.q[0, s]
-        q_pro_s = rk.q[1, s]
-        q = 1.0 - (1.0 - q_dec_s) * (1.0 - q_pro_s)
-        if q <= 0.0 or timers[s] > soonest + EPS:
+        q = 1.0 - keep_dec * keep_pro
+        if q <= 0.0:
             continue
+        q_dec_s = 1.0 - keep_dec
+        q_pro_s = 1.0 - keep_pro
         ok *= 1.0 - q
         q_dec_all += q_dec_s
         q_pro_all += q_pro_s
