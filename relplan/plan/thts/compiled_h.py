@@ -191,7 +191,7 @@ def no_relaxed() -> Relaxed:
     )
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """(value, dead): the heuristic's value of the state ``words``/``timers`` (unpacked
     into the (F,) work rows ``facts``/``ftimers`` the relaxation reads) and whether
@@ -238,7 +238,7 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     return 1.0, 0.0
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def learned_terms(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
     """For a state whose value ``V̂`` comes from a Python heuristic (``rx.code < 0``):
     (dead, base, mult) with the value ``base + mult · V̂``. With the risk valued
@@ -272,7 +272,7 @@ def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - co
     return (declared * v_declared + proven * v_proven) / (declared + proven)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, internal=True)
 def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: no cover
     """(mass, value, proven): the chance that a WAIT from the state ends an activity in a
     dead end (the activities it ends; :mod:`.risk`), what those dead ends are worth from

@@ -106,10 +106,11 @@ def waits_for(timers, before, elapsed, soonest):  # pragma: no cover - compiled
     return False
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx):  # pragma: no cover
     """Expand ``node`` and value sampled successors of each decision (``samples`` of a
-    random one; with ``ends`` each runs on until no activity runs): with the compiled
+    random one; with ``ends`` each runs on until the activities it waits for have ended,
+    :func:`waits_for`): with the compiled
     relaxation heuristic ``rx`` at once, else queued for the Python heuristic. Sample
     ``k`` draws from key ``k`` of the family ``key`` (the trial's key), from the node's step
     counter on: the samples differ, the decisions share them (common random numbers)."""

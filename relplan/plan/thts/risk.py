@@ -181,7 +181,7 @@ def _close(t, reach, queue, unsat):  # pragma: no cover - compiled
                         n += 1
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers):  # pragma: no cover
     """``rk.reach``: what the relaxation ``dt`` reaches from the state without the
     activity of timer ``slot`` (its end excluded: only the outcome under test ends it)."""
@@ -195,7 +195,7 @@ def _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers):  # prag
     _close(dt, rk.reach, rk.queue, rk.unsat)
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def _still_fatal(rk, st, dt, ds, e, ftimers, declared):  # pragma: no cover - compiled
     """Whether outcome ``e`` (an effect row), applied on top of the closure in
     ``rk.reach``, still leaves the goal out of reach: h_max = inf, or for a declared dead
@@ -227,7 +227,7 @@ def _still_fatal(rk, st, dt, ds, e, ftimers, declared):  # pragma: no cover - co
     return np.isinf(explore(dt, ds, ftimers, False))
 
 
-@njit(cache=True, nogil=True, _nrt=False)
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def dead_masses(
     rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
 ):  # pragma: no cover - compiled
