@@ -216,6 +216,15 @@ BUGS = {
             "",
             ("tests/plan/test_thts_durations.py",),
         ),
+        # issue 14: deadline activities in the initialisation
+        Bug(
+            "thts-ends-deadline",
+            "the initial samples wait until no activity runs, a deadline's end too",
+            "relplan/plan/thts/init.py",
+            "before[s] <= soonest + EPS",
+            "True",
+            ("tests/plan/test_thts_deadline.py",),
+        ),
     )
 }
 

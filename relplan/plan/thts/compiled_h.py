@@ -69,7 +69,7 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     t = heuristic.tables
     tt = heuristic.time_tables if heuristic.time_tables is not None else t
     dt = heuristic.dead_tables
-    rk = risk_tables(st, heuristic.dead_tables, on=risk)
+    rk = risk_tables(st, heuristic.dead_tables, on=risk, clock=clock_for(heuristic))
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
@@ -123,12 +123,24 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
         h.params,
         np.array([-1]),
         no.copy(),
-        risk_tables(st, t, on=True),
+        risk_tables(st, t, on=True, clock=clock_for(h)),
         t,
         sc,
         t,
         sc,
     )
+
+
+def clock_for(heuristic: RelaxedHeuristic) -> RelaxedTables | None:
+    """The goal's earliest time from a state: the task's relaxation on the "time" metric
+    (h_max on it; None when nothing takes time). Ends after it are deadlines the search
+    may beat, not outcomes to wait for (init.py). Not-facts compiled: an agent or item
+    busy in a running activity is free again only at its end; with them ignored, an
+    instant way round it would put the goal's time before every end."""
+    det = heuristic.determinisation
+    if not det.has_durations:
+        return None
+    return compile_relaxed(heuristic.task, "time", det, "compile")
 
 
 @lru_cache(maxsize=1)
@@ -159,6 +171,9 @@ def no_relaxed() -> Relaxed:
         reach=np.zeros(1, dtype=np.bool_),
         queue=np.zeros(1, dtype=np.int64),
         unsat=np.zeros(1, dtype=np.int64),
+        clock_on=no.copy(),
+        clock=tables,
+        clock_scratch=sc,
     )
     return Relaxed(
         tables,

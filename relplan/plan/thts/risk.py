@@ -48,7 +48,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from relplan.plan.relaxation import H_MAX, RelaxedTables, evaluate_in, explore, set_state
+from relplan.plan.relaxation import (
+    H_MAX,
+    RelaxedTables,
+    Scratch,
+    evaluate_in,
+    explore,
+    new_scratch,
+    set_state,
+)
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.reference import EPS
@@ -72,14 +80,27 @@ class RiskTables(NamedTuple):
     reach: np.ndarray  # (F_ext,) bool scratch: the closure
     queue: np.ndarray  # (F_ext,) int64 scratch
     unsat: np.ndarray  # (O,) int64 scratch
+    # the goal's earliest time from a state, h_max on the "time" metric (init.py's samples
+    # do not wait for a running activity that ends later: a deadline to beat)
+    clock_on: np.ndarray  # (1,) bool
+    clock: RelaxedTables
+    clock_scratch: Scratch
 
 
 def risk_tables(
-    st: StepTask, dead: RelaxedTables | None = None, on: bool = True, proven: bool = True
+    st: StepTask,
+    dead: RelaxedTables | None = None,
+    on: bool = True,
+    proven: bool = True,
+    clock: RelaxedTables | None = None,
 ) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
     triggered by a ``Terminate`` fact has that fact as its trigger bit); ``dead``: the
-    dead-end relaxation the avoidable-end test closes states on (None: risk off)."""
+    dead-end relaxation the avoidable-end test closes states on (None: risk off);
+    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot)."""
+    slot = clock if clock is not None else dead
+    if slot is None:
+        raise ValueError("risk_tables needs the dead-end or the clock relaxation")
     ptr = np.zeros(st.n_timers + 1, dtype=np.int64)
     rules: list[int] = []
     for s in range(st.n_timers):
@@ -110,6 +131,9 @@ def risk_tables(
         reach=np.zeros(n_ext, dtype=np.bool_),
         queue=np.zeros(n_ext, dtype=np.int64),
         unsat=np.zeros(n_ops, dtype=np.int64),
+        clock_on=np.array([clock is not None]),
+        clock=slot,
+        clock_scratch=new_scratch(slot),
     )
 
 
