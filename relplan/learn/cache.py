@@ -128,10 +128,15 @@ def collect_default_data(
     writer = DatasetWriter(path)
     stats = CollectStats()
     limit = recipe.time_limit if time_limit is None else time_limit
-    deadline = time.perf_counter() + limit
+    # The clock starts once the first decision is made: that one compiles numba's code on a
+    # new installation (a minute or more under load), which is not collecting, and a limit
+    # spent compiling left 0-1 states to fit on (measured on delivery, load 10-14).
+    deadline: list[float] = []
 
     def on_step(_: CollectStats) -> None:
-        if time.perf_counter() > deadline:
+        if not deadline:
+            deadline.append(time.perf_counter() + limit)
+        elif time.perf_counter() > deadline[0]:
             raise _TimeUp
 
     first = 0

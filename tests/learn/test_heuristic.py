@@ -164,13 +164,15 @@ def test_cache_root_resolution(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) 
 
 
 def test_default_recipe_stops_at_its_time_limit(tmp_path: Path, toolbox) -> None:
-    """The collection keeps what it has when the limit passes (here: at the first step)."""
+    """The collection keeps what it has when the limit passes (here: at the second step;
+    the clock starts after the first, whose planning compiles numba's code on a new
+    installation)."""
     from relplan.learn.dataset import read_dataset
 
     capped = cache.Recipe(rollouts=5, explore_episodes=1, greedy_episodes=3, time_limit=0.0)
     stats = cache.collect_default_data(toolbox, tmp_path / "d.jsonl", capped)
-    assert stats.timed_out and stats.records == 1 and stats.episodes == 0
-    assert len(read_dataset(tmp_path / "d.jsonl")) == 1
+    assert stats.timed_out and stats.records == 2 and stats.episodes == 0
+    assert len(read_dataset(tmp_path / "d.jsonl")) == 2
     whole = cache.Recipe(rollouts=5, explore_episodes=1, greedy_episodes=1, time_limit=600.0)
     stats = cache.collect_default_data(toolbox, tmp_path / "e.jsonl", whole)
     assert not stats.timed_out and stats.episodes == 2
