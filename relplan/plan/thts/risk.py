@@ -196,10 +196,15 @@ def _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers):  # prag
 
 
 @njit(cache=True, nogil=True, _nrt=False, internal=True)
-def _still_fatal(rk, st, dt, ds, e, ftimers, declared):  # pragma: no cover - compiled
-    """Whether outcome ``e`` (an effect row), applied on top of the closure in
-    ``rk.reach``, still leaves the goal out of reach: h_max = inf, or for a declared dead
-    end (which ends the episode there) the goal not already in the closure."""
+def _still_fatal(
+    rk, st, dt, ds, words, timers, slot, facts, ftimers, e, declared, closed
+):  # pragma: no cover - compiled
+    """Whether outcome ``e`` (an effect row) of the end of timer ``slot``, applied on top
+    of the closure without that activity (built into ``rk.reach`` unless ``closed`` says
+    it is there already), still leaves the goal out of reach: h_max = inf, or for a
+    declared dead end (which ends the episode there) the goal not already in the closure."""
+    if not closed:
+        _close_without(rk, st, dt, ds, words, timers, slot, facts, ftimers)
     true0 = ds.true0
     for f in range(dt.n_ext):
         true0[f] = rk.reach[f]
@@ -259,7 +264,7 @@ def dead_masses(
         w1[st.term_word[s]] |= st.term_bit[s]
         keep_dec = 1.0  # chance that no rule of this end gives a declared / proven dead end
         keep_pro = 1.0
-        closed = next_only  # the closure without this activity, for the avoidable-end test
+        closed = False  # the closure without this activity is built (avoidable ends)
         for j in range(rk.ptr[s], rk.ptr[s + 1]):
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
@@ -278,15 +283,22 @@ def dead_masses(
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
                 if is_dead_end(st, w2):
-                    if not next_only and not closed:
-                        _close_without(
-                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
-                        )
-                        closed = True
                     if next_only or _still_fatal(
-                        rk, st, dead_tables, dead_scratch, e, ftimers, True
+                        rk,
+                        st,
+                        dead_tables,
+                        dead_scratch,
+                        words,
+                        timers,
+                        s,
+                        facts,
+                        ftimers,
+                        e,
+                        True,
+                        closed,
                     ):
                         q_dec += p
+                    closed = True  # (unused with next_only: no closure is wanted)
                     continue
                 if not (proven and rk.proven[0]):
                     continue
@@ -299,15 +311,22 @@ def dead_masses(
                     t2[st.st_slot[x]] = st.st_dur[x]
                 unpack(st, w2, t2, facts, ftimers)
                 if np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
-                    if not next_only and not closed:
-                        _close_without(
-                            rk, st, dead_tables, dead_scratch, words, timers, s, facts, ftimers
-                        )
-                        closed = True
                     if next_only or _still_fatal(
-                        rk, st, dead_tables, dead_scratch, e, ftimers, False
+                        rk,
+                        st,
+                        dead_tables,
+                        dead_scratch,
+                        words,
+                        timers,
+                        s,
+                        facts,
+                        ftimers,
+                        e,
+                        False,
+                        closed,
                     ):
                         q_pro += p
+                    closed = True
             keep_dec *= 1.0 - q_dec
             keep_pro *= 1.0 - q_pro
         q = 1.0 - keep_dec * keep_pro
