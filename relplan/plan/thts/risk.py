@@ -282,51 +282,41 @@ def dead_masses(
                 if is_goal(st, w2):
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
-                if is_dead_end(st, w2):
-                    if next_only or _still_fatal(
-                        rk,
-                        st,
-                        dead_tables,
-                        dead_scratch,
-                        words,
-                        timers,
-                        s,
-                        facts,
-                        ftimers,
-                        e,
-                        True,
-                        closed,
-                    ):
-                        q_dec += p
-                    closed = True  # (unused with next_only: no closure is wanted)
-                    continue
-                if not (proven and rk.proven[0]):
-                    continue
-                for x in range(T):
-                    t2[x] = timers[x]
-                t2[s] = 0.0
-                for x in range(st.tdel_ptr[e], st.tdel_ptr[e + 1]):
-                    t2[st.tdel[x]] = 0.0
-                for x in range(st.st_ptr[e], st.st_ptr[e + 1]):
-                    t2[st.st_slot[x]] = st.st_dur[x]
-                unpack(st, w2, t2, facts, ftimers)
-                if np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
-                    if next_only or _still_fatal(
-                        rk,
-                        st,
-                        dead_tables,
-                        dead_scratch,
-                        words,
-                        timers,
-                        s,
-                        facts,
-                        ftimers,
-                        e,
-                        False,
-                        closed,
-                    ):
-                        q_pro += p
-                    closed = True
+                declared = is_dead_end(st, w2)
+                if not declared:
+                    if not (proven and rk.proven[0]):
+                        continue
+                    for x in range(T):
+                        t2[x] = timers[x]
+                    t2[s] = 0.0
+                    for x in range(st.tdel_ptr[e], st.tdel_ptr[e + 1]):
+                        t2[st.tdel[x]] = 0.0
+                    for x in range(st.st_ptr[e], st.st_ptr[e + 1]):
+                        t2[st.st_slot[x]] = st.st_dur[x]
+                    unpack(st, w2, t2, facts, ftimers)
+                    if not np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
+                        continue
+                # a dead end of the state as it is: at the next WAIT it comes now; elsewhere
+                # it counts only if nothing done before it avoids it (module docstring)
+                fatal = next_only or _still_fatal(
+                    rk,
+                    st,
+                    dead_tables,
+                    dead_scratch,
+                    words,
+                    timers,
+                    s,
+                    facts,
+                    ftimers,
+                    e,
+                    declared,
+                    closed,
+                )
+                closed = True  # (unused with next_only: no closure is wanted)
+                if fatal and declared:
+                    q_dec += p
+                elif fatal:
+                    q_pro += p
             keep_dec *= 1.0 - q_dec
             keep_pro *= 1.0 - q_pro
         q = 1.0 - keep_dec * keep_pro
