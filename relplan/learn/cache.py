@@ -131,12 +131,13 @@ def collect_default_data(
     # The clock starts once the first decision is made: that one compiles numba's code on a
     # new installation (a minute or more under load), which is not collecting, and a limit
     # spent compiling left 0-1 states to fit on (measured on delivery, load 10-14).
-    deadline: list[float] = []
+    deadline: float | None = None
 
     def on_step(_: CollectStats) -> None:
-        if not deadline:
-            deadline.append(time.perf_counter() + limit)
-        elif time.perf_counter() > deadline[0]:
+        nonlocal deadline
+        if deadline is None:
+            deadline = time.perf_counter() + limit
+        elif time.perf_counter() > deadline:
             raise _TimeUp
 
     first = 0
