@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import subprocess
@@ -135,17 +136,34 @@ def collect_training(
     return stats
 
 
-def make_planner(task: GroundTask, heuristic, args: argparse.Namespace):
+def make_planner(
+    task: GroundTask, heuristic, args: argparse.Namespace, weight: float | None = None
+):
     """The planner of the comparison: without a heuristic, full random rollouts; with one,
     its values where the rollouts are cut (mc) or at the leaves and new nodes (thts).
     ``default``: relplan run's default planner (thts + h_add + risk) against the same with
     the learned heuristic in h_add's place, as ``relplan run --heuristic ridge-WL`` sets it
-    up (its values after ``--depth`` random decisions, ``--init``)."""
+    up (its values after ``--depth`` random decisions, ``--init``), or, with a ``weight``,
+    mixed with h_add, ``V = weight·V̂ + (1 - weight)·V_hadd``, on the default's own depth
+    and initialisation (``relplan run --heuristic ridge-WL --learned-weight W``)."""
     if args.planner == "default":
         from relplan.plan.defaults import build_planner
 
         if heuristic is None:
             return default_planner(task, args.rollouts)
+        if weight is not None:
+            from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+
+            opts_m = THTSOptions(
+                rollouts=args.rollouts,
+                backup=DEFAULT.backup,  # type: ignore[arg-type]
+                depth=DEFAULT.depth,
+                init=DEFAULT.init,
+                risk=DEFAULT.risk,
+                learned_weight=weight,
+            )
+            relaxation = make_heuristic(DEFAULT.heuristic, HeuristicRequest(task=task, quiet=True))
+            return THTSPlanner(task, opts_m, heuristic, relaxation=relaxation)
         learned = dataclasses.replace(
             DEFAULT,
             rollouts=args.rollouts,
@@ -167,8 +185,8 @@ def make_planner(task: GroundTask, heuristic, args: argparse.Namespace):
     return MCPlanner(task, MCOptions(rollouts=args.rollouts, depth=depth), heuristic)
 
 
-def run(task: GroundTask, heuristic, args: argparse.Namespace) -> dict:
-    planner = make_planner(task, heuristic, args)
+def run(task: GroundTask, heuristic, args: argparse.Namespace, weight: float | None = None) -> dict:
+    planner = make_planner(task, heuristic, args, weight)
     t0, c0 = time.perf_counter(), time.process_time()
     summary = run_episodes(task, planner, args.episodes, args.seed + 1000)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -254,18 +272,34 @@ def figure(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def fisher_greater(a: int, n: int, b: int, m: int) -> float:
+    """One-sided Fisher exact p that ``a`` successes in ``n`` beat ``b`` in ``m`` by luck:
+    the hypergeometric chance of ``a`` or more of the ``a + b`` successes falling in the
+    first ``n`` episodes, the margins fixed."""
+    k = a + b
+    total = math.comb(n + m, k)
+    return sum(math.comb(n, i) * math.comb(m, k - i) for i in range(a, min(n, k) + 1)) / total
+
+
 def table(result: dict) -> str:
     names = ["none", *result["heuristics"]]
     head = "| instance | " + " | ".join(f"{result['planner']} + {n}" for n in names) + " | exact |"
     lines = [head, "|" + " --- |" * (len(names) + 2)]
     for row in result["test"]:
         cells = []
+        base = row["runs"]["none"]
         for n in names:
             r = row["runs"][n]
             steps = "—" if r["steps_mean"] is None else f"{r['steps_mean']:.1f}"
+            p = ""
+            if n != "none":
+                pv = fisher_greater(
+                    r["successes"], r["episodes"], base["successes"], base["episodes"]
+                )
+                p = f", p {pv:.2g}"
             cells.append(
                 f"{r['successes']}/{r['episodes']}, {steps} steps, {r['dead_ends']} dead ends, "
-                f"{r['cpu_ms_per_decision']:.0f} ms"
+                f"{r['cpu_ms_per_decision']:.0f} ms{p}"
             )
         e = row["exact"]
         ex = (
@@ -319,6 +353,8 @@ def stem_of(args: argparse.Namespace) -> str:
     stem = f"transfer-{args.family}-{args.planner}"
     if args.planner == "thts" and args.init == "heuristic":
         stem += "-init"
+    if args.learned_weights:
+        stem += "-mix"
     return stem + data_tag(args)
 
 
@@ -337,6 +373,13 @@ def main(argv: list[str] | None = None) -> int:
         choices=("none", "heuristic"),
         default="none",
         help="thts: heuristic = the heuristic at depth 0 and in new nodes (PROST's recipe)",
+    )
+    p.add_argument(
+        "--learned-weights",
+        default=None,
+        help="default planner: comma-separated weights w of the learned value mixed with "
+        "h_add, V = w·V̂ + (1 - w)·V_hadd (relplan run's --learned-weight); 'own' is "
+        "the heuristic's own recipe (--depth, --init, unmixed). Default: own",
     )
     p.add_argument("--train-rollouts", type=int, default=200, help="mc's, when it collects")
     p.add_argument(
@@ -392,6 +435,11 @@ def main(argv: list[str] | None = None) -> int:
     ds = read_dataset(data)
     models = {}
     fits = {}
+    weights: list[float | None] = [None]
+    if args.learned_weights:
+        if args.planner != "default":
+            p.error("--learned-weights mixes with the default planner's h_add: --planner default")
+        weights = [None if w == "own" else float(w) for w in args.learned_weights.split(",")]
     for kind in (FeatureKind(k) for k in args.kinds.split(",")):
         base = args.out / (f"model-{args.family}-{kind.value}" + data_tag(args))
         res = fit_model(
@@ -403,7 +451,10 @@ def main(argv: list[str] | None = None) -> int:
             wl_hash=args.hash,
         )
         save_model(res.model, base)
-        models[f"ridge-{kind.value}"] = load_model(base)
+        model = load_model(base)
+        for w in weights:
+            name = f"ridge-{kind.value}" + ("" if w is None else f" w{w:g}")
+            models[name] = (model, f"ridge-{kind.value}", w)
         info = res.model.meta.training
         fits[kind.value] = {
             "columns": res.model.meta.n_features,
@@ -431,6 +482,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "cpu": cpu_name(),
         "load_at_start": os.getloadavg()[0],
+        "learned_weights": weights,
         "heuristics": list(models),
         "test": [],
     }
@@ -438,8 +490,8 @@ def main(argv: list[str] | None = None) -> int:
         task = task_of(module, size)
         row = {"size": label(size), "facts": task.n_facts, "runs": {}}
         row["runs"]["none"] = run(task, None, args)
-        for name, model in models.items():
-            row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, name), args)
+        for name, (model, hname, w) in models.items():
+            row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, hname), args, w)
         row["exact"] = exact(task, args.max_states)
         result["test"].append(row)
         print(

@@ -46,6 +46,15 @@ RISKY = (
 UNDECLARED = RISKY.replace("deadend { X: item { (broken X) } }", "")
 
 
+def v_dead(steps: int) -> float:
+    """The value of a declared dead end revealed by the WAIT after decision ``steps`` of
+    the shortcut domain (horizon 30, step cost 1, dead-end cost 100): the WAIT's step,
+    the dead-end cost, and every decision after it to the horizon, as a dead end h_max
+    proves (compiled_h._dead_value): not the episode's reward at the dead end, -101,
+    which is worth more than any live state with more than 101 decisions' cost to go."""
+    return -1.0 - 100.0 - (30 - (steps + 1))
+
+
 def _planner(text, name, **kw):
     task = task_from_text(text, name)
     h = make_heuristic("hadd", HeuristicRequest(task=task))
@@ -137,8 +146,9 @@ def test_the_safe_determinisation_drops_the_lucky_outcomes_of_risky_ends(risky):
 
 
 def test_a_leaf_value_weighs_the_risk(risky):
-    # V = 0.6 V_safe + 0.4 (-1 - 100): the WAIT that reveals the break pays its step and
-    # the dead-end cost; V_safe is h_add on the safe determinisation
+    # V = 0.6 V_safe + 0.4 V_dead: the WAIT that reveals the break pays its step, the
+    # dead-end cost and every decision to the horizon; V_safe is h_add on the safe
+    # determinisation
     task, planner = risky
     w, t = _after(task, planner, "start_risky R1 A")
     f = np.zeros(task.n_facts, dtype=bool)
@@ -151,9 +161,9 @@ def test_a_leaf_value_weighs_the_risk(risky):
     h_safe = h_add_one(tables, facts[0], timers[0])
     assert np.isfinite(h_safe)
     v_safe = value_of(h.params, h_safe, 0.0, 1)
-    assert v_risk == pytest.approx(0.6 * v_safe + 0.4 * (-1.0 - 100.0))
+    assert v_risk == pytest.approx(0.6 * v_safe + 0.4 * v_dead(1))
     q, v, proven = wait_risk(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1, True)
-    assert (q, v, proven) == pytest.approx((0.4, -101.0, False))
+    assert (q, v, proven) == pytest.approx((0.4, v_dead(1), False))
 
 
 def test_without_sampling_the_ends_the_initial_values_see_the_risk(risky):
@@ -184,7 +194,7 @@ def _root_init(planner):
 
 def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
     # from a state where the risky activity runs, the WAIT's value is
-    # 0.4 * (-101) + 0.6 * (the sampled children that are not dead ends), however
+    # 0.4 * V_dead + 0.6 * (the sampled children that are not dead ends), however
     # many of the trials happened to draw the break
     task, planner = _planner(RISKY, "risky.rules", risk=True, rollouts=60)
     sim = make_simulator_for(task)
@@ -196,7 +206,7 @@ def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
         j for j in range(tree.cn0[root], tree.cn0[root] + tree.ncn[root]) if tree.c_action[j] == 0
     ]
     assert tree.c_dead[j] == pytest.approx(0.4)
-    assert tree.c_dead_v[j] == pytest.approx(-101.0)
+    assert tree.c_dead_v[j] == pytest.approx(v_dead(1))
     live, dead = [], 0
     ch = tree.c_child[j]
     while ch >= 0:
@@ -207,7 +217,7 @@ def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
         ch = tree.sibling[ch]
     assert live and dead  # both outcomes were sampled
     rest = sum(n * v for n, v in live) / sum(n for n, _ in live)
-    assert tree.c_q[j] == pytest.approx(0.4 * -101.0 + 0.6 * rest)
+    assert tree.c_q[j] == pytest.approx(0.4 * v_dead(1) + 0.6 * rest)
     assert chance_value(tree, root, j, 1.0, MAXUCT) == pytest.approx(tree.c_q[j])
 
 
@@ -241,13 +251,13 @@ def _terms(planner, w, t, steps=1):
 
 
 def test_a_learned_value_is_blended_with_the_dead_end_mass():
-    # start_risky ends in a declared dead end with q = 0.4: V = 0.6 V̂ + 0.4 (-1 - 100)
+    # start_risky ends in a declared dead end with q = 0.4: V = 0.6 V̂ + 0.4 V_dead
     task, planner = _python(RISKY, "risky.rules", risk=True, init_ends=False)
     dead, base, mult = _terms(planner, *_after(task, planner, "start_risky R1 A"))
-    assert (dead, base, mult) == (False, pytest.approx(0.4 * -101.0), pytest.approx(0.6))
+    assert (dead, base, mult) == (False, pytest.approx(0.4 * v_dead(1)), pytest.approx(0.6))
     # two risks at once (0.4 and 0.5, independent): P_ok = 0.3
     both = _after(task, planner, "start_risky R1 A", "start_slow R2 B")
-    assert _terms(planner, *both) == (False, pytest.approx(0.7 * -101.0), pytest.approx(0.3))
+    assert _terms(planner, *both) == (False, pytest.approx(0.7 * v_dead(1)), pytest.approx(0.3))
     assert _terms(planner, *_after(task, planner, "start_safe R1 A")) == (False, 0.0, 1.0)
     # in the tree: Q0(s, a) = r + γ (P_ok V̂(s') + (1 - P_ok) V_dead), V̂ = 100 (Optimist)
     start = make_simulator_for(task).reset(1, np.random.default_rng(0))
@@ -255,8 +265,8 @@ def test_a_learned_value_is_blended_with_the_dead_end_mass():
     init = _root_init(planner)
     index = task.decision_index
     assert init[index("start_safe R1 A")] == pytest.approx(-1.0 + 100.0)
-    assert init[index("start_risky R1 A")] == pytest.approx(-1.0 + 0.6 * 100.0 + 0.4 * -101.0)
-    assert init[index("start_slow R2 B")] == pytest.approx(-1.0 + 0.5 * 100.0 + 0.5 * -101.0)
+    assert init[index("start_risky R1 A")] == pytest.approx(-1.0 + 0.6 * 100.0 + 0.4 * v_dead(1))
+    assert init[index("start_slow R2 B")] == pytest.approx(-1.0 + 0.5 * 100.0 + 0.5 * v_dead(1))
     # without the risk the learned value is taken as it is: every start looks the same
     blind = THTSPlanner(task, dataclasses.replace(planner.options, risk=False), Optimist())
     blind.plan(start, np.random.default_rng(0))
@@ -334,7 +344,7 @@ def test_a_learned_value_mixed_with_the_relaxation_weighs_the_risk_in_both():
     v_hadd, _ = relaxed_value(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1)
     dead, base, mult = queue_terms(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1, 0.25)
     assert not dead
-    assert base == pytest.approx(0.75 * v_hadd + 0.25 * 0.4 * -101.0)
+    assert base == pytest.approx(0.75 * v_hadd + 0.25 * 0.4 * v_dead(1))
     assert mult == pytest.approx(0.25 * 0.6)
     start = make_simulator_for(task).reset(1, np.random.default_rng(0))
     planner.plan(start, np.random.default_rng(0))
@@ -343,3 +353,29 @@ def test_a_learned_value_mixed_with_the_relaxation_weighs_the_risk_in_both():
     # an exact value is not mixed (nor given the risk): it is the expectation already
     exact = make_heuristic("exact", HeuristicRequest(task=task))
     assert THTSPlanner(task, opts, exact, relaxation=planner_h(task)).mixed == 0.0
+
+
+# the shortcut at a cost of 40 a decision: every way to the goal costs more than the goal
+# pays, so the value of carrying on sits below a dead end's own reward (-40 - 100)
+DEAR = RISKY.replace("step_cost = 1", "step_cost = 40")
+
+
+def test_a_dead_end_costs_more_than_carrying_on_whatever_the_scale_of_the_values():
+    # a declared dead end is valued as a proven one (every decision to the horizon and the
+    # dead-end cost), not at its reward, the episode ending one step and 100 later: with
+    # that reward the shortcut's 0.4 chance to break cost it 48 against the safe way
+    # (-228 against -180), since dying early saves the step costs the safe way pays
+    assert "step_cost = 40" in DEAR
+    task, planner = _planner(DEAR, "dear.rules", risk=True, init_ends=False)
+    vp = planner.rx.params
+    w, t = _after(task, planner, "start_risky R1 A")
+    f = np.zeros(task.n_facts, dtype=bool)
+    q, v, _ = wait_risk(planner.rx, planner.st, w, t, f, np.zeros(f.size), 1, True)
+    assert q == pytest.approx(0.4)
+    assert v == pytest.approx(-40.0 + value_of(vp, np.inf, 0.0, 2))
+    start = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    planner.plan(start, np.random.default_rng(0))
+    init = _root_init(planner)
+    safe, risky_a = task.decision_index("start_safe R1 A"), task.decision_index("start_risky R1 A")
+    assert init[safe] < -40.0 - 100.0  # carrying on is worth less than the dead end's reward
+    assert init[risky_a] < init[safe] - 100.0

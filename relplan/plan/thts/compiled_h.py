@@ -233,11 +233,11 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     """(P_ok, V_dead) of the state: the chance that no running activity ends in a dead end
     and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
     ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
-    ok, declared, proven, wait = dead_masses(
+    ok, _, _, wait = dead_masses(
         rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
     )
     if ok < 1.0:
-        return ok, _dead_value(rx, st, declared, proven, wait, steps)
+        return ok, _dead_value(rx, st, wait, steps)
     return 1.0, 0.0
 
 
@@ -288,14 +288,20 @@ def queue_terms(rx, st, words, timers, facts, ftimers, steps, mix):  # pragma: n
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
-def _dead_value(rx, st, declared, proven, wait, steps):  # pragma: no cover - compiled
-    """The value of the dead ends an activity's end leads to, declared ones (the WAIT that
-    reveals one pays its step, its time and the dead-end cost, and the episode ends) and
-    proven ones (that WAIT, then the heuristic's dead-end value) mixed by their masses."""
+def _dead_value(rx, st, wait, steps):  # pragma: no cover - compiled
+    """The value of the dead ends an activity's end leads to: the WAIT that reveals them
+    (its step and its time), then the value of a dead end proven by the relaxation, every
+    decision to the horizon and the dead-end cost (``value_of`` at h = inf), for declared
+    dead ends too. A declared dead end's own reward (the episode ends: the step and the
+    dead-end cost, no step to the horizon) would undercut it: on a long instance, whose
+    value of carrying on sits near the step costs to the horizon (h_add sums every
+    parcel's cost), ending in a dead end looks about as good as carrying on, and risk
+    comes free (delivery at 12 parcels: a loaded van's breakdown, p 0.2, cost the
+    planner about 3; docs/planners.md, "The value of a dead end"). Valued as the worst
+    return an episode can have, a dead end costs at least the dead-end cost more than
+    any live state, whatever the scale of the estimate."""
     step = -st.step_cost - st.time_cost * (0.0 if np.isinf(wait) else wait)
-    v_declared = step - st.dead_end_cost
-    v_proven = step + st.gamma * value_of(rx.params, np.inf, 0.0, steps + 1)
-    return (declared * v_declared + proven * v_proven) / (declared + proven)
+    return step + st.gamma * value_of(rx.params, np.inf, 0.0, steps + 1)
 
 
 @njit(cache=True, nogil=True, internal=True)
@@ -311,4 +317,4 @@ def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: 
     )
     if ok >= 1.0:
         return 0.0, 0.0, False
-    return 1.0 - ok, _dead_value(rx, st, declared, by_hmax, wait, steps), by_hmax > 0.0
+    return 1.0 - ok, _dead_value(rx, st, wait, steps), by_hmax > 0.0

@@ -19,14 +19,17 @@ With ``q_i`` the chance that activity ``i`` ends in a dead end (its rules taken 
 independent) and the ends independent of each other::
 
     P_ok = Π_i (1 - q_i)
-    V(s) = P_ok · V̂(s) + mass_declared · V_dead + mass_proven · V_∞
+    V(s) = P_ok · V̂(s) + (1 - P_ok) · V_dead
 
-``V_dead = -step_cost - dead_end`` is what the step that reveals a declared dead end pays
-(the episode ends there); ``V_∞`` is the heuristic's value of a proven dead end (every
-decision to the horizon and the dead-end cost); the masses split ``1 - P_ok`` in
-proportion to the two kinds of ``q_i``. The outcome's own chaining (rules reacting to
-it) is not followed, and an activity's own length and the discount before its end are
-ignored: this values the risk, not the time.
+``V_dead`` is what the WAIT that reveals the dead end pays (its step and time), then the
+value of a dead end h_max proves (``value_of`` at h = inf: every decision to the horizon
+and the dead-end cost), for declared dead ends as for proven ones. A declared dead end's
+own reward (the episode ends: one step and the dead-end cost) would be worth about as
+much as carrying on wherever the estimate of carrying on is near the step costs to the
+horizon, a long instance (:func:`.compiled_h._dead_value`). The masses of the two kinds
+are still told apart (a WAIT whose dead ends are all declared needs no h_max test).
+The outcome's own chaining (rules reacting to it) is not followed, and an activity's own
+length and the discount before its end are ignored: this values the risk, not the time.
 
 **Avoidable ends.** An end that is a dead end *in the state as it is* may be harmless by
 the time it comes: a storm (an activity running from the start) that wrecks every box
