@@ -210,6 +210,17 @@ def run(task: GroundTask, heuristic, args: argparse.Namespace, weight: float | N
     }
 
 
+def progress(size: str, name: str, r: dict) -> None:
+    """One line per finished run (a long run's figures survive its being stopped)."""
+    steps = "-" if r["steps_mean"] is None else f"{r['steps_mean']:.1f}"
+    print(
+        f"  {size} {name}: {r['successes']}/{r['episodes']}, {steps} steps, "
+        f"{r['dead_ends']} dead ends, {r['cpu_ms_per_decision']:.1f} CPU ms/decision, "
+        f"{r['cpu_s']:.0f} CPU s, load {r['load_after']:.1f}",
+        flush=True,
+    )
+
+
 def exact(task: GroundTask, max_states: int) -> dict | None:
     from relplan.plan.exact import solve
 
@@ -490,8 +501,10 @@ def main(argv: list[str] | None = None) -> int:
         task = task_of(module, size)
         row = {"size": label(size), "facts": task.n_facts, "runs": {}}
         row["runs"]["none"] = run(task, None, args)
+        progress(label(size), "none", row["runs"]["none"])
         for name, (model, hname, w) in models.items():
             row["runs"][name] = run(task, LiftedRidgeHeuristic(model, task, hname), args, w)
+            progress(label(size), name, row["runs"][name])
         row["exact"] = exact(task, args.max_states)
         result["test"].append(row)
         print(
