@@ -343,3 +343,51 @@ def test_a_learned_value_mixed_with_the_relaxation_weighs_the_risk_in_both():
     # an exact value is not mixed (nor given the risk): it is the expectation already
     exact = make_heuristic("exact", HeuristicRequest(task=task))
     assert THTSPlanner(task, opts, exact, relaxation=planner_h(task)).mixed == 0.0
+
+
+# a fire collapses at 1.0 unless it is out; the spray started now also ends at 1.0 and puts
+# it out with 0.6. Both ends come in the same WAIT and their rules fire in the same round,
+# merged (docs/semantics.md): the collapse is a dead end only when the spray fails
+FIRE = """
+domain fire
+types { crew }
+objects { C : crew }
+predicates { (burning) (safe) (burnt) }
+activities { (spray crew) (collapse) }
+options { wait = on horizon = 10 }
+rewards { goal = 100 step_cost = 1 dead_end = 100 }
+DecisionRule spray_it { X: crew { (burning) (spray X)! } { (spray X)=1.0 } }
+Rule spray_done { X: crew { (Terminate spray X) (burning) }
+  { (Terminate spray X)! (spray X)! (burning)! (safe) }
+  { (Terminate spray X)! (spray X)! }
+  p=[.6 .4] }
+Rule collapses { { (Terminate collapse) (burning) }
+  { (Terminate collapse)! (collapse)! (burning)! (burnt) } }
+Rule collapse_averted { { (Terminate collapse) (burning)! }
+  { (Terminate collapse)! (collapse)! } }
+start { (burning) (collapse)=1.0 }
+goal { (safe) }
+deadend { { (burnt) } }
+"""
+
+
+@pytest.mark.parametrize("declared", [True, False], ids=["declared", "undeclared"])
+def test_ends_in_the_same_wait_are_valued_jointly(declared):
+    text = FIRE if declared else FIRE.replace("deadend { { (burnt) } }", "")
+    task, planner = _planner(text, "fire.rules", risk=True)
+    w, t = _after(task, planner, "spray_it C")
+    ok, by_declared, by_hmax, wait = _masses(planner, w, t, next_only=True)
+    lost = (0.4, 0.0) if declared else (0.0, 0.4)
+    assert (ok, by_declared, by_hmax, wait) == pytest.approx((0.6, *lost, 1.0))
+    # what the engine does from that state: the WAIT loses the fire when the spray fails
+    st, sc = planner.st, ST.scratch_for(planner.st)
+    outcomes = []
+    for seed in range(400):
+        w2, t2 = w.copy(), t.copy()
+        _, _, status = ST.step(st, w2, t2, 0, np.uint64(seed), 2, sc)
+        outcomes.append(status)
+    success = sum(s == ST.SUCCESS for s in outcomes) / len(outcomes)
+    assert success == pytest.approx(0.6, abs=0.08)
+    # alone (no spray running) the collapse is certain
+    w, t = _after(task, planner)
+    assert _masses(planner, w, t, next_only=True)[0] == pytest.approx(0.0)

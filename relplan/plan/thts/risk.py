@@ -40,6 +40,15 @@ end, the goal must not be in it). A van that breaks down with a parcel on board 
 fatal however the others move; the storm is not, as long as the boxes can be lifted
 first. The relaxation is optimistic here as everywhere: the time left before the end is
 not weighed, and the WAIT that reaches it values the rest exactly.
+
+**Ends at the same time.** Activities whose timers run out together end in the same WAIT,
+and the world rules their ``Terminate`` facts trigger fire in the same round, their effects
+merged (all deletes, then all adds: docs/semantics.md). A fire that collapses just as the
+spray that puts it out ends is a dead end only if the spray fails: valued one end at a
+time, the collapse looks certain. So where the next WAIT ends two or more activities with
+rules, its mass is taken over their joint outcomes (each combination of the firing rules'
+outcomes, merged as the engine merges them, with the product of their probabilities), up
+to :data:`MAX_JOINT` combinations; past that, one end at a time as above.
 """
 
 from __future__ import annotations
@@ -70,13 +79,16 @@ class RiskTables(NamedTuple):
     proven: np.ndarray  # (1,) bool: also test the outcomes with h_max (undeclared dead ends)
     ptr: np.ndarray  # (T + 1,) int64
     rules: np.ndarray  # (M,) int64
-    words: np.ndarray  # (2, W) uint64 scratch: the ended state, one outcome applied
+    # (4, W) uint64 scratch: the ended state, one outcome applied, merged adds and deletes
+    words: np.ndarray
     timers: np.ndarray  # (T,) float64 scratch
     save_w: np.ndarray  # (W,) uint64 scratch: a state before a WAIT (init's resampling)
     save_t: np.ndarray  # (T,) float64
     # the avoidable-end test (module docstring), on the dead-end relaxation's extended facts
     neg_of: np.ndarray  # (F,) int64: the not-fact of each task fact, -1: none
     run_of: np.ndarray  # (F,) int64: the running fact of each activity fact, -1: none
+    joint: np.ndarray  # (2, R) int64 scratch: the rules ends at the same time fire, and
+    # each one's number of outcomes
     reach: np.ndarray  # (F_ext,) bool scratch: the closure
     queue: np.ndarray  # (F_ext,) int64 scratch
     unsat: np.ndarray  # (O,) int64 scratch
@@ -122,7 +134,8 @@ def risk_tables(
         proven=np.array([proven]),
         ptr=ptr,
         rules=np.array(rules, dtype=np.int64),
-        words=np.zeros((2, st.n_words), dtype=np.uint64),
+        words=np.zeros((4, st.n_words), dtype=np.uint64),
+        joint=np.zeros((2, max(st.n_world, 1)), dtype=np.int64),
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
@@ -232,6 +245,108 @@ def _still_fatal(
     return np.isinf(explore(dt, ds, ftimers, False))
 
 
+MAX_JOINT = 256  # joint outcomes of the ends of one WAIT valued exactly (module docstring)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _ends_next(st, words, timers, s, wait):  # pragma: no cover - compiled
+    """Whether timer ``s`` runs and ends in the next WAIT (``wait``: its length)."""
+    return (
+        timers[s] > 0.0
+        and (words[st.timer_word[s]] & st.timer_bit[s]) != np.uint64(0)
+        and timers[s] - wait <= EPS
+    )
+
+
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
+def _joint_masses(
+    rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, wait, proven
+):  # pragma: no cover - compiled
+    """(P_ok, mass_declared, mass_proven) of the next WAIT from joint outcomes: the ends of
+    every activity it ends together, the rules they fire merged as one round of chaining
+    merges them (module docstring, "Ends at the same time"). P_ok < 0: more than
+    :data:`MAX_JOINT` combinations, not valued here."""
+    T = st.n_timers
+    w1, w2, add_w, del_w = rk.words[0], rk.words[1], rk.words[2], rk.words[3]
+    fire, nout = rk.joint[0], rk.joint[1]
+    t2 = rk.timers
+    for w in range(st.n_words):
+        w1[w] = words[w]
+    for s in range(T):
+        if _ends_next(st, words, timers, s, wait):
+            w1[st.term_word[s]] |= st.term_bit[s]
+    m = 0
+    combos = 1
+    for s in range(T):
+        if not _ends_next(st, words, timers, s, wait):
+            continue
+        for j in range(rk.ptr[s], rk.ptr[s + 1]):
+            r = rk.rules[j]
+            if not holds(st.world_pos, st.world_neg, r, w1):
+                continue
+            n = 1
+            if st.world_random[r]:
+                while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
+                    n += 1
+            fire[m] = r
+            nout[m] = n
+            m += 1
+            combos *= n
+            if combos > MAX_JOINT:
+                return -1.0, 0.0, 0.0
+    q_dec = 0.0
+    q_pro = 0.0
+    for c in range(combos):
+        p = 1.0
+        for w in range(st.n_words):
+            add_w[w] = np.uint64(0)
+            del_w[w] = np.uint64(0)
+        x = c
+        for i in range(m):  # combination c: one outcome of each firing rule (an odometer)
+            k = x % nout[i]
+            x //= nout[i]
+            e = st.world_eff0[fire[i]] + k
+            if nout[i] > 1:
+                p *= _outcome_p(st.world_thr, fire[i], k)
+            for w in range(st.n_words):
+                add_w[w] |= st.eff_add[e, w]
+                del_w[w] |= st.eff_del[e, w]
+        for w in range(st.n_words):
+            w2[w] = (w1[w] & ~del_w[w]) | add_w[w]
+        if p <= 0.0 or is_goal(st, w2):
+            continue
+        declared = is_dead_end(st, w2)
+        if not declared:
+            if not (proven and rk.proven[0]):
+                continue
+            # the timers after the round: the ended ones and the deleted ones gone, the
+            # started ones at their length (the longest, where two rules start one)
+            for s in range(T):
+                t2[s] = 0.0 if _ends_next(st, words, timers, s, wait) else timers[s]
+            x = c
+            for i in range(m):
+                e = st.world_eff0[fire[i]] + x % nout[i]
+                x //= nout[i]
+                for y in range(st.tdel_ptr[e], st.tdel_ptr[e + 1]):
+                    t2[st.tdel[y]] = 0.0
+                for y in range(st.st_ptr[e], st.st_ptr[e + 1]):
+                    t2[st.st_slot[y]] = 0.0
+            x = c
+            for i in range(m):
+                e = st.world_eff0[fire[i]] + x % nout[i]
+                x //= nout[i]
+                for y in range(st.st_ptr[e], st.st_ptr[e + 1]):
+                    t2[st.st_slot[y]] = max(t2[st.st_slot[y]], st.st_dur[y])
+            unpack(st, w2, t2, facts, ftimers)
+            if not np.isinf(evaluate_in(dead_tables, dead_scratch, facts, ftimers, H_MAX)):
+                continue
+        if declared:
+            q_dec += p
+        else:
+            q_pro += p
+    return max(1.0 - q_dec - q_pro, 0.0), q_dec, q_pro
+
+
 @njit(cache=True, nogil=True, _nrt=False, internal=True)
 def dead_masses(
     rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, next_only, proven
@@ -246,6 +361,17 @@ def dead_masses(
     for s in range(st.n_timers):
         if timers[s] > 0.0 and (words[st.timer_word[s]] & st.timer_bit[s]) != np.uint64(0):
             wait = min(wait, timers[s])
+    if next_only and np.isfinite(wait):
+        ending = 0  # activities with rules that the next WAIT ends
+        for s in range(st.n_timers):
+            if rk.ptr[s + 1] > rk.ptr[s] and _ends_next(st, words, timers, s, wait):
+                ending += 1
+        if ending > 1:
+            ok, q_dec, q_pro = _joint_masses(
+                rk, st, dead_tables, dead_scratch, words, timers, facts, ftimers, wait, proven
+            )
+            if ok >= 0.0:
+                return min(ok, 1.0), q_dec, q_pro, wait
     ok = 1.0
     q_dec_all = 0.0
     q_pro_all = 0.0
