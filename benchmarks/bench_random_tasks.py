@@ -20,14 +20,25 @@ the ratio is about 0.065 for a planner as good as the optimum.
 the world's draws are keyed by the episode, not by the planner, so both meet the same
 luck, and the ratio of the two success rates (success / optimal policy's success) is
 reported next to success / P*. Where the optimum itself fails often, P* over ``n``
-episodes is mostly the world's luck; the ratio of the two rates takes it out.
+episodes is mostly the world's luck; the ratio of the two rates takes it out only while
+both policies take the same decisions (after the first different one, the same draws
+meet different states).
+
+The decisions themselves, each against Q*, are ``bench_regret.py``'s (regret per
+episode: the optimum's expected return minus the planner's, with far less noise than a
+success rate).
+
+``--figure STEM`` draws success / P* per task, sorted, with one standard error (and the
+optimal policy's own success / P* with ``--optimal``) to STEM.png and STEM.svg.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -43,10 +54,13 @@ from relplan.plan.exact_policy import ExactPolicyPlanner
 from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_suite import cpu_name  # noqa: E402
+from bench_suite import cpu_name, save_figure  # noqa: E402
 
 SETTINGS: dict[str, PlannerSetting] = {
     "default": DEFAULT,
+    # the default at its minimum budget, whatever the task's size (before the effort)
+    "default-fixed": dataclasses.replace(DEFAULT, effort=None),
+    "default-prior": dataclasses.replace(DEFAULT, init_prior="random"),
     "mc": PlannerSetting("mc"),
     "mc-mean": PlannerSetting(
         "mc", backup="mean", first_action="round-robin", rollout_horizon="remaining"
@@ -68,9 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also run the optimal policy on the same episodes (success / its success)",
     )
+    p.add_argument("--figure", type=Path, default=None, help="STEM: write STEM.png and STEM.svg")
     args = p.parse_args(argv)
     setting = SETTINGS[args.setting]
-    print(f"CPU: {cpu_name()}; setting {args.setting}: {setting.describe()}", flush=True)
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(
+        f"CPU: {cpu_name()}, load average {load}; setting {args.setting}: {setting.describe()}",
+        flush=True,
+    )
     rows = []
     t_start = time.perf_counter()
     for st in solvable_tasks(args.tasks, args.seed):
@@ -118,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{worst['seed']}, ± {worst['se']:.3f}), quartiles {q1:.3f} / {med:.3f} / {q3:.3f}; "
         f"{int((ratios >= 0.95).sum())} of {len(rows)} reach 95 % of P*, "
         f"{int((ratios >= 0.8).sum())} reach 80 %; "
-        f"{time.perf_counter() - t_start:.0f} s wall"
+        f"{time.perf_counter() - t_start:.0f} s wall, load average at the end "
+        f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}"
     )
     if args.optimal:
         opt = np.array([r["optimal_ratio"] for r in rows])
@@ -131,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{int((opt >= 0.8).sum())} reach 80 %"
         )
     print(summary_text, flush=True)
+    if args.figure is not None:
+        figure(rows, args.figure, f"{args.setting}, {args.episodes} episodes per task")
     if args.json is not None:
         tmp = args.json.with_name(f".{args.json.name}.tmp")
         tmp.write_text(json.dumps({"setting": args.setting, "tasks": rows}, indent=1))
@@ -158,6 +180,44 @@ def main(argv: list[str] | None = None) -> int:
         tmp.write_text("\n".join(lines) + "\n")
         tmp.replace(args.markdown)
     return 0
+
+
+def figure(rows: list[dict], stem: Path, title: str) -> None:
+    """Success / P* per task, sorted, with one standard error; the optimal policy's own
+    success / P* beside it where it was played."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    order = sorted(rows, key=lambda r: r["ratio"])
+    x = np.arange(len(order))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.28 * len(order) + 2), 3.6))
+    ax.errorbar(
+        x,
+        [r["ratio"] for r in order],
+        yerr=[r["se"] for r in order],
+        fmt="o",
+        ms=4,
+        capsize=2,
+        label="planner: success / P*",
+    )
+    if "optimal_success" in order[0]:
+        ax.plot(
+            x,
+            [r["optimal_success"] / r["p_star"] for r in order],
+            "x",
+            color="grey",
+            label="optimal policy, same episodes: success / P*",
+        )
+    ax.axhline(0.8, color="red", lw=0.8, ls="--", label="80 %")
+    ax.axhline(0.95, color="orange", lw=0.8, ls=":", label="95 %")
+    ax.set_xticks(x, [str(r["seed"]) for r in order], rotation=90, fontsize=7)
+    ax.set_xlabel("random task (seed), sorted by success / P*")
+    ax.set_ylabel("success / P*")
+    ax.set_title(f"random tasks: {title}", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    save_figure(fig, stem)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -241,6 +242,13 @@ def figure(cells: list[Cell], stem: Path) -> None:
             ax.text(j, i, label, ha="center", va="center", fontsize=6.5, color="w")
     fig.colorbar(im, ax=ax, label="success / P* (success where P* is unknown)")
     ax.set_title("relplan suite: planner / heuristic against the optimum")
+    save_figure(fig, stem)
+
+
+def save_figure(fig: Any, stem: Path) -> None:
+    """``fig`` to STEM.png and STEM.svg (each written whole, then moved into place)."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     stem.parent.mkdir(parents=True, exist_ok=True)
     for ext in ("png", "svg"):

@@ -38,6 +38,12 @@ class Init(StrEnum):
     heuristic = "heuristic"
 
 
+class Prior(StrEnum):
+    none = "none"
+    all = "all"
+    random = "random"
+
+
 class FirstAction(StrEnum):
     random = "random"
     round_robin = "round-robin"
@@ -73,6 +79,14 @@ def run(
         "-n",
         help="Rollouts (simulations) per step [default: 100; the default planner's own "
         "budget without --planner].",
+        show_default=False,
+    ),
+    effort: int | None = typer.Option(
+        None,
+        "--effort",
+        help="thts: rollouts per step from the task's size, EFFORT // D (D its decisions), "
+        "at least --rollouts and at most 10 times it [default: 10000 for the default planner "
+        "without --rollouts].",
         show_default=False,
     ),
     time_limit: float | None = typer.Option(
@@ -146,6 +160,14 @@ def run(
     init_visits: int = typer.Option(
         1, "--init-visits", help="thts: weight of the heuristic initialisation, in visits."
     ),
+    init_prior: Prior | None = typer.Option(
+        None,
+        "--init-prior",
+        help="thts, backup maxuct: keep the initial value in a decision's estimate as "
+        "--init-visits pseudo-counts: none, all, random (random decisions only) "
+        "[default: none].",
+        show_default=False,
+    ),
     risk: bool | None = typer.Option(
         None,
         "--risk/--no-risk",
@@ -196,6 +218,8 @@ def run(
             init = Init(s.init)
         if rollouts is None:
             rollouts = s.rollouts
+            # the default's budget follows the task's size, unless --rollouts fixes it
+            effort = s.effort if effort is None else effort
         if risk is None:
             risk = s.risk
     rollouts = 100 if rollouts is None else rollouts
@@ -207,6 +231,11 @@ def run(
         raise fail(f"--episodes must be at least 1 (got {episodes})")
     if rollouts < 1 and planner is not PlannerName.random:
         raise fail(f"--rollouts must be at least 1 (got {rollouts})")
+    if effort is not None:
+        if planner is not PlannerName.thts:
+            raise fail("--effort is a thts option", "use --planner thts, or --rollouts")
+        if effort < 1:
+            raise fail(f"--effort must be at least 1 (got {effort})")
     if time_limit is not None:
         if planner is not PlannerName.thts:
             raise fail("--time-limit is a thts option", "use --planner thts, or --rollouts")
@@ -276,6 +305,8 @@ def run(
             time_limit=time_limit,
             init=init.value,
             init_visits=init_visits,
+            init_prior=None if init_prior is None else init_prior.value,
+            effort=effort,
             risk=risk,
             relaxation=relaxation,
             learned_weight=weight,
@@ -334,7 +365,8 @@ def run(
             "planner": planner.value,
             "default_planner": default,
             "backup": None if backup is None else backup.value,
-            "rollouts": rollouts,
+            "rollouts": getattr(the_planner, "trials", rollouts),
+            "effort": effort,
             "time_limit": time_limit,
             "depth": depth,
             "heuristic": heuristic,
@@ -345,7 +377,11 @@ def run(
         }
         out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
         return
-    budget = f"{rollouts} rollouts/step" if time_limit is None else f"{time_limit:g} s/step"
+    budget = f"{getattr(the_planner, 'trials', rollouts)} rollouts/step"
+    if effort is not None and time_limit is None:
+        budget += f" (effort {effort} / {task.n_decisions} decisions)"
+    if time_limit is not None:
+        budget = f"{time_limit:g} s/step"
     label = planner.value
     if default:
         label = f"default planner ({planner.value}"
@@ -425,6 +461,11 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
         raise ValueError("--init and --init-visits are thts options")
     if name is not PlannerName.thts and kw["risk"]:
         raise ValueError("--risk is a thts option")
+    if kw["init_prior"] is not None and (name is not PlannerName.thts or backup != "maxuct"):
+        raise ValueError(
+            "--init-prior is a thts option of --backup maxuct (the mean backup counts the "
+            "initial value as --init-visits visits already)"
+        )
     if name is PlannerName.mc:
         from relplan.plan.mc import MCOptions, MCPlanner
 
@@ -459,6 +500,8 @@ def _make_planner(task: GroundTask, name: PlannerName, **kw: object) -> Planner:
             wave=kw["wave"],  # type: ignore[arg-type]
             init=kw["init"],  # type: ignore[arg-type]
             init_visits=int(kw["init_visits"]),  # type: ignore[call-overload]
+            init_prior=kw["init_prior"] or "none",  # type: ignore[arg-type]
+            effort=kw["effort"],  # type: ignore[arg-type]
             risk=bool(kw["risk"]),
             learned_weight=float(kw["learned_weight"]),  # type: ignore[arg-type]
         )

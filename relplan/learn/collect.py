@@ -61,7 +61,9 @@ def default_planner(task: GroundTask, trials: int | None = None, engine: str = "
     from relplan.plan.defaults import DEFAULT, build_planner
     from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 
-    setting = DEFAULT if trials is None else dataclasses.replace(DEFAULT, rollouts=trials)
+    setting = (
+        DEFAULT if trials is None else dataclasses.replace(DEFAULT, rollouts=trials, effort=None)
+    )
     h = make_heuristic(setting.heuristic, HeuristicRequest(task=task, quiet=True))
     return build_planner(task, setting, h, engine=engine)
 

@@ -32,6 +32,7 @@ class PlannerSetting:
 
     planner: PlannerName = "mc"
     rollouts: int = 100
+    effort: int | None = None  # thts: trials from the task's size (THTSOptions.trials_for)
     depth: int | None = None
     heuristic: str = "none"
     backup: str | None = None  # mc: max (thesis) / mean; thts: mc / maxuct
@@ -42,6 +43,7 @@ class PlannerSetting:
     wave: int | None = None  # uct, thts
     init: Literal["none", "heuristic"] = "none"  # thts
     init_visits: int = 1  # thts
+    init_prior: str = "none"  # thts, maxuct: the initial value kept as pseudo-counts
     init_samples: int | None = None  # thts (None: its default)
     init_ends: bool | None = None  # thts (None: its default)
     risk: bool = False  # thts: leaf and initial values weigh running activities' dead ends
@@ -66,6 +68,10 @@ class PlannerSetting:
             parts.append(f"heuristic {self.heuristic}")
         if self.init != "none":
             parts.append(f"init {self.init}")
+        if self.effort is not None:
+            parts.append(f"effort {self.effort}")
+        if self.init_prior != "none":
+            parts.append(f"init-prior {self.init_prior}")
         if self.init_ends is False:
             parts.append("init-ends off")
         if self.risk:
@@ -114,11 +120,13 @@ def build_planner(
 
         opts_t = THTSOptions(
             rollouts=s.rollouts,
+            effort=s.effort,
             backup=s.backup or "mc",  # type: ignore[arg-type]
             exploration=s.exploration,
             depth=s.depth,
             init=s.init,
             init_visits=s.init_visits,
+            init_prior=s.init_prior,  # type: ignore[arg-type]
             **({} if s.init_samples is None else {"init_samples": s.init_samples}),
             **({} if s.init_ends is None else {"init_ends": s.init_ends}),
             risk=s.risk,
@@ -133,15 +141,25 @@ def build_planner(
 # THTS with MaxUCT backups (max over decisions, expectation over outcomes), new decision
 # nodes initialised from h_add on the all-outcomes determinisation (PROST's recipe) and
 # new leaves valued by it, the risk of running activities valued (their ends' dead-end
-# mass counted exactly, the estimate on the safe determinisation; thts/risk.py), 60
-# trials per decision; thts's own defaults for the rest (self-loops valued by their
-# parent; initial values sampled on to the end of the running activities, 8 samples of a
-# random decision).
+# mass counted exactly, the estimate on the safe determinisation; thts/risk.py); trials
+# per decision from the task's size, 10,000 // D for D decisions, 60 to 600 (a trial's
+# cost grows with D: the biggest suite task, delivery's 169 decisions, keeps 60 trials and
+# its ms line, a small task gets up to 600, which its worst decisions needed;
+# docs/planners.md, "The worst random task"); thts's own defaults for the rest (self-loops
+# valued by their parent; initial values sampled on to the end of the running activities,
+# 8 samples of a random decision; MaxUCT without the initial value's pseudo-counts).
 # A learned heuristic named on top of the default (`relplan run FILE --heuristic ridge-F`):
 # its value's weight beside the default's relaxation, V = w·V̂ + (1 - w)·V_hadd
 # (docs/planners.md, "A learned heuristic on the default planner").
 LEARNED_WEIGHT = 0.5
 
 DEFAULT = PlannerSetting(
-    "thts", backup="maxuct", heuristic="hadd", depth=0, init="heuristic", rollouts=60, risk=True
+    "thts",
+    backup="maxuct",
+    heuristic="hadd",
+    depth=0,
+    init="heuristic",
+    rollouts=60,
+    effort=10_000,
+    risk=True,
 )

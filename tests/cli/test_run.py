@@ -11,6 +11,7 @@ from testsupport import (
     DOMAINS,
     NO_GOAL,
     TOOLBOX,
+    load_task,
     near_optimal_steps,
     runner,
 )
@@ -174,6 +175,26 @@ def test_no_planner_option_runs_the_default_planner() -> None:
     explicit += ["--risk"] if DEFAULT.risk else []
     named = _json(explicit)
     assert named["default_planner"] is False
+    assert _without_seconds(named) | {"default_planner": True} == _without_seconds(report)
+
+
+def test_the_default_budget_follows_the_task_s_size() -> None:
+    from relplan.plan.defaults import DEFAULT
+    from relplan.plan.thts import THTSOptions
+
+    report = _json([TOOLBOX, "--episodes", "1"])
+    decisions = load_task(Path(TOOLBOX)).n_decisions
+    budget = THTSOptions(rollouts=DEFAULT.rollouts, effort=DEFAULT.effort).trials_for(decisions)
+    assert report["effort"] == DEFAULT.effort and report["rollouts"] == budget > DEFAULT.rollouts
+    # --rollouts fixes it
+    fixed = _json([TOOLBOX, "--episodes", "1", "--rollouts", str(DEFAULT.rollouts)])
+    assert fixed["effort"] is None and fixed["rollouts"] == DEFAULT.rollouts
+    # the same as naming the effort on thts
+    explicit = [TOOLBOX, "--episodes", "1", "--planner", "thts", "--backup", str(DEFAULT.backup)]
+    explicit += ["--heuristic", DEFAULT.heuristic, "--depth", str(DEFAULT.depth)]
+    explicit += ["--init", DEFAULT.init, "--risk", "--rollouts", str(DEFAULT.rollouts)]
+    explicit += ["--effort", str(DEFAULT.effort)]
+    named = _json(explicit)
     assert _without_seconds(named) | {"default_planner": True} == _without_seconds(report)
 
 

@@ -53,6 +53,8 @@ def test_time_limit_runs() -> None:
         (["--init", "heuristic"], "error: init 'heuristic' needs a heuristic"),
         (["--engine", "reference"], "does not apply (use auto or numba)"),
         (["--init-visits", "0"], "error: init_visits must be at least 1 (got 0)"),
+        (["--effort", "0"], "error: --effort must be at least 1 (got 0)"),
+        (["--init-prior", "random"], "error: --init-prior is a thts option of --backup maxuct"),
     ],
 )
 def test_bad_budgets_and_options_are_clear_errors(args: list[str], message: str) -> None:
@@ -68,6 +70,8 @@ def test_bad_budgets_and_options_are_clear_errors(args: list[str], message: str)
         (["--planner", "mc", "--time-limit", "0.1"], "error: --time-limit is a thts option"),
         (["--planner", "mc", "--backup", "maxuct"], "error: --backup maxuct is a thts backup"),
         (["--planner", "uct", "--init", "heuristic"], "error: --init and --init-visits are thts"),
+        (["--planner", "mc", "--effort", "1000"], "error: --effort is a thts option"),
+        (["--planner", "uct", "--init-prior", "all"], "error: --init-prior is a thts option"),
     ],
 )
 def test_thts_options_on_other_planners(args: list[str], message: str) -> None:

@@ -208,7 +208,7 @@ def test_a_wait_backs_up_its_known_dead_end_mass_exactly():
     assert live and dead  # both outcomes were sampled
     rest = sum(n * v for n, v in live) / sum(n for n, _ in live)
     assert tree.c_q[j] == pytest.approx(0.4 * -101.0 + 0.6 * rest)
-    assert chance_value(tree, root, j, 1.0, MAXUCT) == pytest.approx(tree.c_q[j])
+    assert chance_value(tree, root, j, 1.0, MAXUCT, 0) == pytest.approx(tree.c_q[j])
 
 
 def test_the_risk_is_off_unless_asked_and_not_added_to_an_exact_value():

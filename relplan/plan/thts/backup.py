@@ -16,6 +16,14 @@
   children that are not dead ends)``: a few lucky samples of a risky end do not make it
   look safe, and one unlucky sample does not make it look certain.
 
+  With ``init_prior`` (off by default) the initial value stays in the estimate as
+  ``K = init_visits`` pseudo-counts, ``Q = (K·Q₀ + N·Q_sampled) / (K + N)``, ``N`` the
+  outcomes sampled (PROST keeps its heuristic's virtual visits so): for every decision
+  (``all``) or for random ones only (``random``; a deterministic decision's one child
+  refines ``Q₀`` itself, and a no-op WAIT that kept its optimistic ``Q₀`` would sustain
+  itself). Measured on the random tasks it changes little once the budget is enough
+  (docs/planners.md, "The worst random task"), so the default leaves it off.
+
 **Self-loops** (``loop`` on, both backups): an outcome that leaves the state as it was
 (an idle WAIT, a try that failed and changed nothing) reaches the same state one
 decision later. Its child is not searched as a separate, fresh subtree: that subtree
@@ -69,7 +77,7 @@ def loop_value(tree, node, backup):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
-def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
+def chance_value(tree, node, j, gamma, backup, prior):  # pragma: no cover - compiled
     """Partial Bellman: the sampled-frequency expectation over chance node ``j``'s children
     (``node``'s decision; a self-loop child is worth :func:`loop_value`)."""
     q = tree.c_dead[j]
@@ -86,14 +94,35 @@ def chance_value(tree, node, j, gamma, backup):  # pragma: no cover - compiled
         n += tree.count[ch]
         ch = tree.sibling[ch]
     if not known:
-        return s / n if n > 0 else 0.0
-    if n > 0:
-        rest = s / n
-    elif tree.c_init_n[j] > 0:
-        rest = tree.c_init[j]
+        value = s / n if n > 0 else 0.0
     else:
-        rest = tree.c_dead_v[j]
-    return q * tree.c_dead_v[j] + (1.0 - q) * rest
+        if n > 0:
+            rest = s / n
+        elif tree.c_init_n[j] > 0:
+            rest = tree.c_init[j]
+        else:
+            rest = tree.c_dead_v[j]
+        value = q * tree.c_dead_v[j] + (1.0 - q) * rest
+    return with_prior(tree, j, value, prior)
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def with_prior(tree, j, value, prior):  # pragma: no cover - compiled
+    """The sampled estimate ``value`` of chance node ``j`` with its initial value kept as
+    pseudo-counts: ``(K·Q₀ + N·value) / (K + N)``, ``K`` its virtual visits, ``N`` the
+    outcomes sampled (its children's counts). ``prior``: 0 off, 1 every decision, 2 only
+    random ones (a deterministic decision's one child refines ``Q₀`` itself)."""
+    k = tree.c_init_n[j]
+    if prior == 0 or k == 0 or (prior == 2 and tree.c_det[j] != 0):
+        return value
+    n = 0
+    ch = tree.c_child[j]
+    while ch >= 0:
+        n += tree.count[ch]
+        ch = tree.sibling[ch]
+    if n == 0:
+        return tree.c_init[j]
+    return (k * tree.c_init[j] + n * value) / (k + n)
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
@@ -136,8 +165,11 @@ def label_solved(tree, node, j, child, gamma):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, _nrt=False, internal=True)
-def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):  # pragma: no cover
-    """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps."""
+def backup_trial(  # pragma: no cover - compiled
+    tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma, prior
+):
+    """Back trial return ``g`` (the leaf's value) up the path of ``length`` steps;
+    ``prior``: :func:`with_prior`'s mode (``THTSOptions.init_prior``)."""
     for k in range(length - 1, -1, -1):
         node = path_dn[k]
         j = path_cn[k]
@@ -150,7 +182,7 @@ def backup_trial(tree, path_dn, path_cn, length, leaf, g, backup, solve, gamma):
             tree.c_best[j] = g
         tree.n[node] += 1
         if backup == MAXUCT and not tree.c_solved[j]:
-            tree.c_q[j] = chance_value(tree, node, j, gamma, backup)
+            tree.c_q[j] = chance_value(tree, node, j, gamma, backup, prior)
         if solve:
             label_solved(tree, node, j, child, gamma)
         if backup == MAXUCT and not tree.solved[node]:

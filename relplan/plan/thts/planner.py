@@ -20,7 +20,7 @@ from relplan.plan.mc import rollout_task
 from relplan.plan.protocol import Decision, argmax_ties, as_row, make_simulator_for
 from relplan.plan.thts import search as S
 from relplan.plan.thts.compiled_h import no_relaxed, relaxed_for, risk_only
-from relplan.plan.thts.options import THTSOptions
+from relplan.plan.thts.options import PRIORS, THTSOptions
 from relplan.plan.thts.select import MAXUCT, MC
 from relplan.plan.thts.step import DEAD_END, STUCK, SUCCESS, TRUNCATED
 from relplan.plan.thts.tree import Tree, add_root, compact, find_reached, grow, make_tree
@@ -101,6 +101,7 @@ class THTSPlanner:
         self.par[S.P_DEPTH] = -1 if opts.depth is None else opts.depth
         self.par[S.P_INIT] = 1 if opts.init == "heuristic" else 0
         self.par[S.P_INIT_VISITS] = opts.init_visits
+        self.par[S.P_PRIOR] = PRIORS.index(opts.init_prior)
         self.par[S.P_HAS_H] = 1.0 if self.heuristic is not None else 0.0
         self.par[S.P_SOLVE] = 1.0 if opts.solve else 0.0
         self.par[S.P_LOOPS] = 1.0 if opts.loops else 0.0
@@ -114,10 +115,12 @@ class THTSPlanner:
         # with heuristic initialisation no leaf is rolled out: None tells numba so, and the
         # default planner's first run does not compile the rollout (search.descend)
         self.roll = None if opts.init == "heuristic" else np.int64(0)
+        # trials per real step (the task's size decides with an effort; options.trials_for)
+        self.trials = opts.trials_for(st.n_decisions)
         if opts.wave is not None:
             self.wave = opts.wave
         elif self.heuristic is not None:
-            self.wave = max(1, round(math.sqrt(opts.rollouts)))
+            self.wave = max(1, round(math.sqrt(self.trials)))
         else:
             self.wave = 1
         d = st.n_decisions
@@ -161,7 +164,7 @@ class THTSPlanner:
         self._set_root(row)
         tree, root = self.tree, self.root
         self.reused = int(tree.n[root])
-        trials = self._search(rng, self.options.rollouts, self.options.time_limit)
+        trials = self._search(rng, self.trials, self.options.time_limit)
         tree, root = self.tree, self.root
         if tree.ncn[root] == 0:
             raise ValueError("the state has no applicable decision (is the episode over?)")

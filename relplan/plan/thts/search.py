@@ -52,8 +52,9 @@ FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
     P_INIT_ENDS,
     P_GRID,
     P_MIX,
-) = range(12)
-N_PAR = 12
+    P_PRIOR,
+) = range(13)
+N_PAR = 13
 
 
 class Wave(NamedTuple):
@@ -326,7 +327,16 @@ def finish_wave(tree, st, k, wv, values, par):  # pragma: no cover - compiled
                 tree.v[leaf] = g
         tree.n[leaf] += 1
         backup_trial(
-            tree, wv.path_dn[i], wv.path_cn[i], wv.path_len[i], leaf, g, backup, solve, gamma
+            tree,
+            wv.path_dn[i],
+            wv.path_cn[i],
+            wv.path_len[i],
+            leaf,
+            g,
+            backup,
+            solve,
+            gamma,
+            int(par[P_PRIOR]),
         )
 
 
