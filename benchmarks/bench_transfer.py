@@ -329,6 +329,13 @@ def setting(args: argparse.Namespace) -> str:
             if args.init == "heuristic"
             else f"leaves valued by {args.depth} random decisions, then its value"
         )
+        if args.learned_weights:
+            return (
+                f"relplan run's default planner (thts, MaxUCT, risk), {args.rollouts} "
+                f"trials/decision; none: its h_add (no learning); a learned heuristic wW: "
+                f"mixed with h_add, V = W·V̂ + (1 - W)·V_hadd, the default's depth 0 and "
+                f"initialisation ('own': {how})"
+            )
         return (
             f"relplan run's default planner (thts, MaxUCT, risk), {args.rollouts} "
             f"trials/decision; none: its h_add (no learning); a learned heuristic in h_add's "
