@@ -50,7 +50,9 @@ def ground_command(
         f"{len(task.world_rules)} world-rule instances; grounded in {seconds:.3f} s",
         markup=False,
     )
-    if not task.goal_reachable:
+    if not task.goal.pos and not task.goal.neg and not task.goal_reachable:
+        out.print("note: the domain has no goal: no episode succeeds", markup=False)
+    elif not task.goal_reachable:
         out.print("note: the goal can never hold (relaxed reachability)", markup=False)
     if list_decisions:
         for d in task.decisions:

@@ -508,7 +508,9 @@ class Grounder:
     def goal(self, index) -> tuple[Conjunction, bool]:
         pos: list[int] = []
         neg: list[int] = []
-        reachable = True
+        # no goal at all (RP116): no episode succeeds, it ends at a dead end or the horizon;
+        # an empty conjunction would hold everywhere and end every episode in success
+        reachable = bool(self.domain.goal)
         for lit in self.domain.goal:
             k = self._key(lit, {})
             if self.is_static(lit):

@@ -100,7 +100,7 @@ class GroundTask:
     decisions: tuple[GroundRule, ...]
     world_rules: tuple[GroundRule, ...]
     goal: Conjunction
-    goal_reachable: bool
+    goal_reachable: bool  # False: the goal can never hold (a literal unreachable, or no goal)
     deadends: tuple[Conjunction, ...]
     reward_terms: tuple[RewardTerm, ...]
     options: Options

@@ -306,7 +306,7 @@ class NaiveGrounder:
                 out.add(NamedConj(pos, neg))
             return frozenset(out)
 
-        goal_pos, goal_neg, reachable = set(), set(), True
+        goal_pos, goal_neg, reachable = set(), set(), bool(d.goal)  # no goal: no success
         for lit in d.goal:
             k = self.key(lit, {})
             if self.is_static(lit):

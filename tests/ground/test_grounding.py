@@ -121,6 +121,27 @@ def test_unreachable_goal_is_flagged() -> None:
     assert not task_from(UNREACHABLE_GOAL).goal_reachable
 
 
+NO_GOAL = STATIC.replace("goal { (at C3) }", "")
+STATIC_GOAL = STATIC.replace("goal { (at C3) }", "goal { (adjacent C1 C2) }")
+
+
+@pytest.mark.parametrize("engine", ["reference", "fast", "numba"])
+def test_a_domain_without_a_goal_never_succeeds(engine: str) -> None:
+    # RP116's promise: episodes end only at a dead end or the horizon. (An empty conjunction
+    # holds everywhere: taken as the goal it ended every episode in success after one step.)
+    from relplan.plan.episode import run_episodes
+    from relplan.plan.exact import solve
+    from relplan.plan.random_policy import RandomPlanner
+
+    task = task_from(NO_GOAL)
+    assert not task.goal.pos and not task.goal.neg and not task.goal_reachable
+    summary = run_episodes(task, RandomPlanner(task), 5, seed=0, engine=engine)
+    assert [e.truncated for e in summary.episodes] == [True] * 5
+    assert solve(task, include_horizon=True).success_probability == 0.0
+    # a goal that grounding finds always true (static) is another matter: it holds at once
+    assert task_from(STATIC_GOAL).goal_reachable
+
+
 def big_domain(objects: int) -> str:
     names = ", ".join(f"O{i}" for i in range(1, objects + 1))
     return f"""

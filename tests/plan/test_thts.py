@@ -10,6 +10,7 @@ import pytest
 from testsupport import CHAINING_LOOP, DOMAINS, SHORTCUT, Optimist, load_task, task_from_text
 
 from relplan.plan.episode import run_episode, run_episodes
+from relplan.plan.exact import solve
 from relplan.plan.protocol import make_simulator_for
 from relplan.plan.random_policy import RandomPlanner
 from relplan.plan.thts import THTSOptions, THTSPlanner
@@ -365,6 +366,45 @@ def test_self_loops_are_valued_by_their_parent():
     # and over whole episodes: trying at once is optimal
     summary = run_episodes(task, planner, 20, seed=0)
     assert summary.mean_steps is not None and summary.mean_steps < 2.5
+
+
+# no goal, only rewards: each running machine pays 1 per decision and stops with 0.15 after
+# every decision; a repair takes 2.0, a quick fix 0.5 but ruins the machine with 0.25. With
+# every machine running (or nothing to do), a WAIT that stops none is a self-loop that pays
+PAYING_LOOP = """
+domain upkeep
+types { machine }
+objects { M1, M2, M3 : machine }
+predicates { (running machine) (broken machine) (ruined machine) (busy) }
+activities { (repair machine) (quickfix machine) }
+options { wait = on horizon = 20 }
+rewards {
+  reward 1 { { (running M1) } } reward 1 { { (running M2) } } reward 1 { { (running M3) } }
+}
+Rule wear { M: machine { (running M) } { (running M)! (broken M) } { } p=[.15 .85] }
+DecisionRule repair_it { M: machine { (broken M) (busy)! } { (repair M)=2.0 (busy) } }
+Rule repaired { M: machine { (Terminate repair M) }
+  { (Terminate repair M)! (repair M)! (busy)! (broken M)! (running M) } }
+DecisionRule quick_fix { M: machine { (broken M) (busy)! } { (quickfix M)=0.5 (busy) } }
+Rule quick_done { M: machine { (Terminate quickfix M) }
+  { (Terminate quickfix M)! (quickfix M)! (busy)! (broken M)! (running M) }
+  { (Terminate quickfix M)! (quickfix M)! (busy)! (broken M)! (ruined M) }
+  p=[.75 .25] }
+start { (running M1) (running M2) (running M3) }
+"""
+
+
+def test_a_self_loop_that_pays_is_searched_not_valued_by_its_parent():
+    # Valued by its parent, a paying loop is worth its reward plus the best decision of the
+    # state it returns to, itself included, every time round, with no horizon to stop it:
+    # waiting beat repairs (`relplan run` at 300 trials: return 2.9, optimum 32.9). Searched as
+    # any other child, it is worth what waiting gets within the horizon
+    task = task_from_text(PAYING_LOOP, "upkeep.rules")
+    optimum = solve(task, include_horizon=True).expected_return
+    assert optimum == pytest.approx(32.92, abs=0.01)
+    planner = THTSPlanner(task, THTSOptions(rollouts=300, backup="maxuct"))
+    summary = run_episodes(task, planner, 20, seed=0)
+    assert summary.mean_return > optimum - 8.0  # 27.45 (valued by the parent: 22.5)
 
 
 def _children(tree, j):

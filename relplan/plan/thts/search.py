@@ -219,7 +219,9 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
         node = child
         if flag != RUNNING:
             break
-        if loops and h == tree.hash[parent] and same_key(tree, parent, rw, rt, grid):
+        # (a loop that pays, r > 0, would be worth r more each time round if valued by its
+        # parent, with no horizon to stop it: such a child is searched like any other)
+        if loops and r <= 0.0 and h == tree.hash[parent] and same_key(tree, parent, rw, rt, grid):
             tree.loop[node] = True
             wv.use_node[i] = False
             wv.val[i] = loop_value(tree, parent, backup)
