@@ -50,6 +50,7 @@ import numpy as np
 from relplan.ground.task import GroundTask
 from relplan.plan.determinise import Determinisation, determinise
 from relplan.sim.jit import HAVE_NUMBA, njit
+from relplan.sim.ref import ref_class
 
 Metric = Literal["decisions", "time", "cost"]
 METRICS: tuple[str, ...] = ("decisions", "time", "cost")
@@ -89,6 +90,10 @@ class RelaxedTables(NamedTuple):
     free_ops: np.ndarray  # operators without preconditions
     goal: np.ndarray  # (G,) int64 extended fact ids
     is_goal: np.ndarray  # (F_ext,) bool
+
+
+# the tree search holds them as refs (relplan.sim.ref): one pointer per call
+ref_class(RelaxedTables)
 
 
 def metric_weights(task: GroundTask, metric: str) -> tuple[float, float]:
@@ -174,6 +179,9 @@ class Scratch(NamedTuple):
     mark_f: np.ndarray  # (F_ext,) bool (h_FF extraction)
     mark_o: np.ndarray  # (O,) bool
     stack: np.ndarray  # (F_ext,) int64 (the current cost's facts; h_FF's open facts)
+
+
+ref_class(Scratch)
 
 
 @njit(cache=True, nogil=True)

@@ -39,6 +39,7 @@ from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_
 from relplan.plan.thts.risk import RiskTables, dead_masses, risk_tables
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
+from relplan.sim.ref import ref_class
 from relplan.sim.step import StepTask
 
 
@@ -58,6 +59,9 @@ class Relaxed(NamedTuple):
     safe_scratch: Scratch
     safe_time_tables: RelaxedTables
     safe_time_scratch: Scratch
+
+
+ref_class(Relaxed)
 
 
 def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed | None:
@@ -234,7 +238,16 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
     and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
     ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
     ok, declared, proven, wait = dead_masses(
-        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, False, True
+        rx.risk,
+        st,
+        rx.dead_tables,
+        rx.dead_scratch,
+        words,
+        timers,
+        facts,
+        ftimers,
+        np.bool_(False),
+        np.bool_(True),
     )
     if ok < 1.0:
         return ok, _dead_value(rx, st, declared, proven, wait, steps)
@@ -307,7 +320,16 @@ def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: 
     if not rx.risk.on[0]:
         return 0.0, 0.0, False
     ok, declared, by_hmax, wait = dead_masses(
-        rx.risk, st, rx.dead_tables, rx.dead_scratch, words, timers, facts, ftimers, True, proven
+        rx.risk,
+        st,
+        rx.dead_tables,
+        rx.dead_scratch,
+        words,
+        timers,
+        facts,
+        ftimers,
+        np.bool_(True),
+        proven,
     )
     if ok >= 1.0:
         return 0.0, 0.0, False

@@ -149,7 +149,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
                 wv.f_row,
                 wv.f_timers,
                 tree.steps[node],
-                True,
+                np.bool_(True),
             )
             tree.c_dead[j] = q
             tree.c_dead_v[j] = vd
@@ -180,11 +180,13 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
                     waits += 1
                     # declared dead ends only: an h_max test per outcome in every sample is
                     # too dear; undeclared ones are valued at the sample's end
-                    qw, vw, _ = wait_risk(rx, st, rw, rt, wv.f_row, wv.f_timers, steps, False)
+                    qw, vw, _ = wait_risk(
+                        rx, st, rw, rt, wv.f_row, wv.f_timers, steps, np.bool_(False)
+                    )
                     if qw > 0.0:
                         copy_into(rx.risk.save_w, rw)
                         copy_into(rx.risk.save_t, rt)
-                    r, flag, dur, rnd = step_node(st, rw, rt, steps, 0, sk, sc)
+                    r, flag, dur, rnd = step_node(st, rw, rt, steps, np.int64(0), sk, sc)
                     if flag < 0:
                         return CHAINING
                     if 0.0 < qw < 1.0:
@@ -196,7 +198,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
                             copy_into(rw, rx.risk.save_w)
                             copy_into(rt, rx.risk.save_t)
                             r, flag, dur, rnd = step_node(
-                                st, rw, rt, steps, 0, stream_key(sk, tries), sc
+                                st, rw, rt, steps, np.int64(0), stream_key(sk, tries), sc
                             )
                             if flag < 0:
                                 return CHAINING

@@ -30,6 +30,7 @@ from relplan.sim import step as ST
 from relplan.sim.batch import BatchState, Simulator
 from relplan.sim.engine import FastEngine
 from relplan.sim.kernel import HAVE_NUMBA, _chaining_error, _notice_compile, task_for
+from relplan.sim.ref import as_ref
 from relplan.sim.streams import base_from
 
 
@@ -127,6 +128,7 @@ class THTSPlanner:
         self.tree: Tree = self._empty_tree()
         self.root = -1
         self.reused = 0
+        self._refs: tuple[Tree | None, object, object, object] | None = None  # _compiled's
 
     def _empty_tree(self) -> Tree:
         return make_tree(self.st.n_words, self.st.n_timers)
@@ -237,18 +239,26 @@ class THTSPlanner:
 
     def _compiled(self, n: int, base: np.uint64, values: np.ndarray, mode: int) -> tuple[int, int]:
         """One call of the compiled :func:`.search.search` on this planner's tree."""
+        # the tree, the wave and the relaxation cross as refs, one pointer each
+        # (relplan.sim.ref: numba passes a NamedTuple as all of its ~350 arrays); a grown
+        # tree is a new NamedTuple and needs a new ref
+        if self._refs is None:
+            self._refs = (None, None, as_ref(self.wv), as_ref(self.rx))
+        if self._refs[0] is not self.tree:
+            self._refs = (self.tree, as_ref(self.tree), *self._refs[2:])
+        _, tree, wv, rx = self._refs
         return S.search(
-            self.tree,
+            tree,
             self.st,
             self.root,
             n,
             self.wave,
-            self.wv,
+            wv,
             np.ascontiguousarray(values, dtype=np.float64),  # one type: one compiled version
             self.par,
             base,
             self.scratch,
-            self.rx,
+            rx,
             self.roll,
             mode,
         )

@@ -59,6 +59,7 @@ from relplan.plan.relaxation import (
 )
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
+from relplan.sim.ref import ref_class
 from relplan.sim.reference import EPS
 from relplan.sim.step import StepTask, holds, is_dead_end, is_goal
 
@@ -85,6 +86,9 @@ class RiskTables(NamedTuple):
     clock_on: np.ndarray  # (1,) bool
     clock: RelaxedTables
     clock_scratch: Scratch
+
+
+ref_class(RiskTables)
 
 
 def risk_tables(
@@ -229,7 +233,7 @@ def _still_fatal(
             if not true0[dt.goal[i]]:
                 return True
         return False
-    return np.isinf(explore(dt, ds, ftimers, False))
+    return np.isinf(explore(dt, ds, ftimers, np.bool_(False)))
 
 
 @njit(cache=True, nogil=True, _nrt=False, internal=True)
@@ -264,7 +268,7 @@ def dead_masses(
         w1[st.term_word[s]] |= st.term_bit[s]
         keep_dec = 1.0  # chance that no rule of this end gives a declared / proven dead end
         keep_pro = 1.0
-        closed = False  # the closure without this activity is built (avoidable ends)
+        closed = np.bool_(False)  # the closure without this activity is built (avoidable ends)
         for j in range(rk.ptr[s], rk.ptr[s + 1]):
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):

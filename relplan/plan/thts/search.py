@@ -34,6 +34,7 @@ from relplan.plan.thts.select import MAXUCT, ucb1
 from relplan.plan.thts.step import RUNNING, STUCK, copy_into, rollout, step_node
 from relplan.plan.thts.tree import add_chance_nodes, add_node, find_child, key_hash, same_key
 from relplan.sim.jit import njit
+from relplan.sim.ref import ref_class
 from relplan.sim.step import applicable_list, stream_key
 
 FULL = 1  # status: the pools (or the entry queue) are full; grow and call again
@@ -89,6 +90,9 @@ class Wave(NamedTuple):
     seen_steps: np.ndarray  # (K,) int64
 
 
+ref_class(Wave)
+
+
 def make_wave(st, width: int, entries: int, samples: int = 1) -> Wave:
     """The work arrays for waves of ``width`` trials, ``entries`` heuristic queries and
     ``samples`` initialisation samples per decision on the
@@ -127,7 +131,7 @@ def make_wave(st, width: int, entries: int, samples: int = 1) -> Wave:
     )
 
 
-@njit(cache=True, nogil=True, _nrt=False, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
     """Trial ``i`` of the wave, down to its leaf (the leaf is evaluated or queued), on
     stream key ``wv.trial`` of the family ``base``. ``roll`` is None when the search
@@ -183,7 +187,9 @@ def descend(tree, st, root, i, wv, par, base, sc, rx, roll):  # pragma: no cover
         a = tree.c_action[j]
         if a == 0 and st.has_wait and np.isnan(tree.c_dead[j]):
             # (from the trial's own state, which the node stands for)
-            q, vd, _ = wait_risk(rx, st, rw, rt, wv.f_row, wv.f_timers, tree.steps[node], True)
+            q, vd, _ = wait_risk(
+                rx, st, rw, rt, wv.f_row, wv.f_timers, tree.steps[node], np.bool_(True)
+            )
             tree.c_dead[j] = q
             tree.c_dead_v[j] = vd
         r, flag, dur, rnd = step_node(st, rw, rt, tree.steps[node], a, key, sc)

@@ -36,7 +36,7 @@ STUCK = 4  # nothing applicable (WAIT off): the episode ends, worth nothing more
 CHAINING = -1  # chaining did not converge (the planner raises ChainingError)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, _nrt=False, internal=True)
 def step_node(st, words, timers, steps, d, key, sc):  # pragma: no cover - compiled
     """Decision ``d`` on the state ``words``/``timers`` (in place; ``steps`` decisions
     taken before it) on stream ``key``.

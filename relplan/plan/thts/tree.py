@@ -33,6 +33,7 @@ import numpy as np
 
 from relplan.plan.thts.step import RUNNING, copy_into
 from relplan.sim.jit import njit
+from relplan.sim.ref import ref_class
 
 
 class Tree(NamedTuple):
@@ -74,6 +75,8 @@ class Tree(NamedTuple):
     # [lowest, highest] trial return seen (UCB1's scale)
     span: np.ndarray  # (2,) float64
 
+
+ref_class(Tree)  # the search gets the tree as one pointer (relplan.sim.ref)
 
 _DN = (
     "words timers time steps last flag hash n v solved pending cn0 ncn reward count sibling loop"
