@@ -76,8 +76,11 @@ PARALLEL_MIN_WORK = 2000
 # heuristics it calls), measured with /usr/bin/time and a fresh NUMBA_CACHE_DIR on the
 # 2-core machine of docs/planners.md ("Compile time, second pass").
 # 2026-12-21, AMD EPYC, 2 cores, load 5-7: a first `relplan simulate` 28.6 s, a first
-# `relplan run --planner mc` 22.5 s; a first `relplan run` of the default planner 83.1 s.
-COMPILE_SECONDS = {"rollout kernel": 30, "tree search": 85}
+# `relplan run --planner mc` 22.5 s (24.2 s at load 7 at night). The default planner's
+# first `relplan run`, night of 2026-12-21 (refs, docs/planners.md "Compile time, fourth
+# pass"): 80.5 s at load 8-10, 0.41x of main before in the same minutes (197.4 s); main
+# before took 102-131 s at load 1-4, so 42-54 s on a quieter machine: ~60 s said.
+COMPILE_SECONDS = {"rollout kernel": 30, "tree search": 60}
 
 
 @njit(cache=True, nogil=True, _nrt=False)
