@@ -155,6 +155,16 @@ def risk_tables(
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _n_outcomes(st, r):  # pragma: no cover - compiled
+    """How many outcomes world rule ``r`` has (1 when it is not random)."""
+    n = 1
+    if st.world_random[r]:
+        while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
 def _outcome_p(thr, r, k):  # pragma: no cover - compiled
     """Probability of outcome ``k`` of world rule ``r`` (cumulative thresholds, +inf
     padded: outcome k is drawn for thr[k-1] <= u < thr[k])."""
@@ -288,10 +298,7 @@ def _joint_masses(
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
                 continue
-            n = 1
-            if st.world_random[r]:
-                while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
-                    n += 1
+            n = _n_outcomes(st, r)
             fire[m] = r
             nout[m] = n
             m += 1
@@ -399,10 +406,7 @@ def dead_masses(
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
                 continue
-            n = 1
-            if st.world_random[r]:
-                while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
-                    n += 1
+            n = _n_outcomes(st, r)
             q_dec = 0.0
             q_pro = 0.0
             for k in range(n):
