@@ -71,6 +71,7 @@ from relplan.plan.relaxation import (
 )
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
+from relplan.sim.ref import ref_class
 from relplan.sim.reference import EPS
 from relplan.sim.step import StepTask, holds, is_dead_end, is_goal
 
@@ -100,6 +101,9 @@ class RiskTables(NamedTuple):
     clock_on: np.ndarray  # (1,) bool
     clock: RelaxedTables
     clock_scratch: Scratch
+
+
+ref_class(RiskTables)
 
 
 def risk_tables(
@@ -151,6 +155,16 @@ def risk_tables(
         clock=slot,
         clock_scratch=new_scratch(slot),
     )
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def _n_outcomes(st, r):  # pragma: no cover - compiled
+    """How many outcomes world rule ``r`` has (1 when it is not random)."""
+    n = 1
+    if st.world_random[r]:
+        while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
@@ -245,7 +259,7 @@ def _still_fatal(
             if not true0[dt.goal[i]]:
                 return True
         return False
-    return np.isinf(explore(dt, ds, ftimers, False))
+    return np.isinf(explore(dt, ds, ftimers, np.bool_(False)))
 
 
 MAX_JOINT = 256  # joint outcomes of the ends of one WAIT valued exactly (module docstring)
@@ -287,10 +301,7 @@ def _joint_masses(
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
                 continue
-            n = 1
-            if st.world_random[r]:
-                while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
-                    n += 1
+            n = _n_outcomes(st, r)
             fire[m] = r
             nout[m] = n
             m += 1
@@ -393,15 +404,12 @@ def dead_masses(
         w1[st.term_word[s]] |= st.term_bit[s]
         keep_dec = 1.0  # chance that no rule of this end gives a declared / proven dead end
         keep_pro = 1.0
-        closed = False  # the closure without this activity is built (avoidable ends)
+        closed = np.bool_(False)  # the closure without this activity is built (avoidable ends)
         for j in range(rk.ptr[s], rk.ptr[s + 1]):
             r = rk.rules[j]
             if not holds(st.world_pos, st.world_neg, r, w1):
                 continue
-            n = 1
-            if st.world_random[r]:
-                while n <= st.world_thr.shape[1] and np.isfinite(st.world_thr[r, n - 1]):
-                    n += 1
+            n = _n_outcomes(st, r)
             q_dec = 0.0
             q_pro = 0.0
             for k in range(n):
