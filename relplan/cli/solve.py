@@ -53,7 +53,7 @@ def solve_command(
         report = solution.to_json() | {
             "file": str(file),
             "seed": seed,
-            "trajectory": trajectory.to_json(),
+            "trajectory": None if solution.unbounded_below else trajectory.to_json(),
         }
         out.print(json.dumps(report, indent=2, allow_nan=False), markup=False)
         return
@@ -96,6 +96,14 @@ def _print_text(file: Path, sol: Solution, trajectory: Trajectory, seed: int) ->
     out.print(f"  (discount {task.options.discount:g}, {horizon})", markup=False)
     for note in sol.notes:
         out.print(f"  note: {note}", markup=False)
+    if sol.unbounded_below:
+        # every decision's Q* is -inf: naming one, and a trajectory of it, would mislead
+        out.print(
+            "optimal first decision: none (every policy's return from the start is -inf: "
+            "solve with --with-horizon, or give the domain a discount < 1)",
+            markup=False,
+        )
+        return
     first = sol.first_decision()
     out.print(
         "optimal first decision: "

@@ -463,6 +463,13 @@ class Solution:
         k = min(tied, key=lambda i: (self.tiebreak[lo + i], int(decisions[i])))
         return int(decisions[k])
 
+    @property
+    def unbounded_below(self) -> bool:
+        """Whether every policy's expected return from the start is -inf (discount 1, the
+        horizon ignored, and no policy ends the episode with certainty): then no decision
+        is better than another, and there is no optimal first decision to name."""
+        return math.isinf(self.expected_return) and self.expected_return < 0
+
     def first_decision(self) -> int | None:
         """An optimal first decision from the most likely start state."""
         start = self.start_state()
@@ -506,7 +513,7 @@ class Solution:
         return Trajectory(steps, ret)
 
     def to_json(self) -> dict[str, Any]:
-        first = self.first_decision()
+        first = None if self.unbounded_below else self.first_decision()
         return {
             "task": self.task.name,
             "reachable_states": self.reachable_states,

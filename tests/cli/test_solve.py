@@ -82,3 +82,34 @@ def test_chaining_loop_exits_1(tmp_path: Path) -> None:
     assert result.exit_code == 1
     assert "flip" in result.stderr or "flop" in result.stderr
     assert "Traceback" not in result.output
+
+
+# No goal and no dead end: nothing ends an episode but the horizon, so with the horizon
+# ignored every policy's return is -inf and no decision is better than another.
+ENDLESS = """
+domain endless
+types { machine }
+objects { M1 : machine }
+predicates { (running machine) (broken machine) }
+options { wait = on  discount = 1.0  horizon = 6 }
+rewards { step_cost = 0  time_cost = 0  reward 1 { { (running M1) } } }
+Rule wear { M: machine { (running M) } { (running M)! (broken M) } { } p=[.2 .8] }
+DecisionRule mend { M: machine { (broken M) } { (broken M)! (running M) } }
+start { (running M1) }
+"""
+
+
+def test_no_optimal_first_decision_when_every_return_is_minus_infinity(tmp_path: Path) -> None:
+    path = tmp_path / "endless.rules"
+    path.write_text(ENDLESS)
+    text = runner.invoke(app, ["solve", str(path)])
+    assert text.exit_code == 0, text.output
+    assert "optimal first decision: none (every policy's return" in text.stdout
+    assert "sampled optimal trajectory" not in text.stdout
+    report = json.loads(runner.invoke(app, ["solve", str(path), "--format", "json"]).stdout)
+    assert report["expected_return"] is None
+    assert report["first_decision"] is None and report["trajectory"] is None
+    # with the horizon the values are finite, and the decision and trajectory are named
+    bounded = runner.invoke(app, ["solve", str(path), "--with-horizon"]).stdout
+    assert "optimal first decision: WAIT" in bounded
+    assert "sampled optimal trajectory (seed 0): 6 decisions" in bounded
