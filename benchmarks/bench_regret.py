@@ -11,9 +11,10 @@ episodes of the setting (``relplan.plan.defaults.DEFAULT`` with the ``--setting`
 fields replaced) run with seed 0. For every decision taken, the regret
 ``max_a Q*(s, a) - Q*(s, taken)`` is summed by the decision's name: the table says which
 decisions lose the return (``-v`` prints each such decision with the planner's own
-estimates). Printed per task: P*, success, success / P*, regret per episode, CPU
-milliseconds per decision (``time.process_time``, the planning and the episode's own steps);
-at the end the distribution of success / P*.
+estimates). Printed per task: P*, success, success / P*, the mean return against the
+optimal expected return, regret per episode, CPU milliseconds per decision
+(``time.process_time``, the planning and the episode's own steps); at the end the
+distribution of success / P* (over the tasks whose goal can be reached: P* > 0).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from relplan.lang.load import load_file
 from relplan.plan.defaults import DEFAULT, PlannerSetting, build_planner
 from relplan.plan.episode import run_episode
 from relplan.plan.exact import Solution, solve
-from relplan.plan.heuristic import HeuristicRequest, make_heuristic
+from relplan.plan.heuristic import HeuristicError, HeuristicRequest, make_heuristic
 
 
 def regret_run(
@@ -42,20 +43,25 @@ def regret_run(
     episodes: int,
     sol: Solution | None,
     verbose: bool = False,
-) -> tuple[float, float, dict[str, float], float]:
-    """(success rate, regret per episode, regret by decision name, CPU ms per decision)."""
+) -> tuple[float, float, dict[str, float], float, float]:
+    """(success rate, regret per episode, regret by decision name, CPU ms per decision,
+    mean return)."""
     h = None
     if setting.heuristic != "none":
-        h = make_heuristic(setting.heuristic, HeuristicRequest(task=task, quiet=True))
+        try:
+            h = make_heuristic(setting.heuristic, HeuristicRequest(task=task, quiet=True))
+        except HeuristicError:  # as `relplan run` does: plan without it (e.g. no goal)
+            setting = dataclasses.replace(setting, heuristic="none", depth=None, init="none")
     planner = build_planner(task, setting, h)
     names = [d.name for d in task.decisions]
-    successes, regret, decisions = 0, 0.0, 0
+    successes, regret, decisions, returns = 0, 0.0, 0, 0.0
     lost: dict[str, float] = {}
     t0 = time.process_time()
     for e in range(episodes):
         r = run_episode(task, planner, 0, e, keep_records=sol is not None)
         successes += r.success
         decisions += r.steps
+        returns += r.return_
         for rec in r.records if sol is not None else []:
             q = sol.q_values(rec.state)
             if not q:
@@ -79,7 +85,7 @@ def regret_run(
                     f"{d.q[rec.action]:.2f}); optimal: {optimal}"
                 )
     cpu = 1000 * (time.process_time() - t0) / max(decisions, 1)
-    return successes / episodes, regret / episodes, lost, cpu
+    return successes / episodes, regret / episodes, lost, cpu, returns / episodes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,18 +115,23 @@ def main(argv: list[str] | None = None) -> int:
     for name, task in items:
         sol = solve(task, include_horizon=True, max_states=args.max_states)
         ps = sol.success_probability
-        rate, reg, lost, cpu = regret_run(
+        rate, reg, lost, cpu, ret = regret_run(
             task, setting, args.episodes, None if args.no_regret else sol, args.verbose
         )
-        ratios.append(rate / ps)
+        if ps > 0:  # a goal-less task (or one whose goal is unreachable) has no ratio
+            ratios.append(rate / ps)
+        ratio = f"{rate / ps:.3f}" if ps > 0 else "- (no reachable goal)"
         top = sorted(lost.items(), key=lambda kv: -kv[1])[:3]
         print(
-            f"task {name}: P* {ps:.3f}, success {rate:.2f}, success / P* {rate / ps:.3f}, "
+            f"task {name}: P* {ps:.3f}, success {rate:.2f}, success / P* {ratio}, "
+            f"return {ret:.2f} (optimum {sol.expected_return:.2f}), "
             f"regret / episode {reg:.2f}, {cpu:.1f} CPU ms / decision; most lost by "
             + ", ".join(f"{k} {v / args.episodes:.2f}" for k, v in top),
             flush=True,
         )
     r = np.array(ratios)
+    if not len(r):
+        return 0
     print(
         f"success / P*: mean {r.mean():.3f}, worst {r.min():.3f}; {(r >= 0.95).sum()} of {len(r)}"
         f" >= 95 %, {(r >= 0.8).sum()} >= 80 %"
