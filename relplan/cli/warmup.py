@@ -13,11 +13,18 @@ def warmup_command() -> None:
     nothing to compile."""
     from relplan.about import numba_cache
     from relplan.plan import relaxation
-    from relplan.sim.kernel import HAVE_NUMBA, warmup
+    from relplan.sim.kernel import HAVE_NUMBA, silence_compile_notices, warmup
 
     if not HAVE_NUMBA:
         out.print("numba is not installed: relplan uses the numpy engine, nothing to compile")
         return
+    silence_compile_notices()
+    # 119-186 s of CPU measured from an empty cache on the 2-core machine (2026-12-21)
+    out.print(
+        "compiling relplan's kernels into numba's cache: about 2 minutes of CPU the first "
+        "time, seconds once they are cached",
+        markup=False,
+    )
     seconds = warmup()
     relaxed = relaxation.warmup()
     cache, entries = numba_cache()

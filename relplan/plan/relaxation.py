@@ -559,7 +559,7 @@ def warmup() -> float:
 
     from relplan.ground import ground
     from relplan.lang.load import load_text
-    from relplan.plan.relaxed_heuristic import RelaxedHeuristic
+    from relplan.plan.relaxed_heuristic import RelaxedHeuristic, check_applies
     from relplan.sim.batch import BatchState
 
     start = time.perf_counter()
@@ -571,6 +571,8 @@ def warmup() -> float:
     for f, left in task.init_timers:
         bs.timers[:, f] = left
     for kind in KIND_CODES:
-        RelaxedHeuristic(task, kind).state_values(bs, np.ones((2, task.n_decisions), bool))
+        heuristic = RelaxedHeuristic(task, kind)
+        heuristic.state_values(bs, np.ones((2, task.n_decisions), bool))
+    check_applies(task, "warmup", heuristic)  # the start check, one state from Python
     relaxed_plan(compile_relaxed(task), bs.facts[0], bs.timers[0])
     return time.perf_counter() - start

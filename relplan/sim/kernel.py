@@ -301,6 +301,12 @@ def _chaining_error(engine: FastEngine, st: StepTask, rounds: int, last_round) -
 _NOTICED: set[str] = set()
 
 
+def silence_compile_notices() -> None:
+    """No per-part compile notices in this process (``relplan warmup`` says it once for
+    all, and must not tell its user to run ``relplan warmup``)."""
+    _NOTICED.update(COMPILE_SECONDS)
+
+
 def _notice_compile(part: str, *dispatchers) -> None:
     """One line on the ``relplan`` logger when ``part`` (a key of :data:`COMPILE_SECONDS`)
     is about to be compiled: once per part and process, when a dispatcher's cache index is

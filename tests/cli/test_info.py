@@ -49,10 +49,22 @@ def test_warmup_compiles_the_kernel_into_the_cache() -> None:
     pytest.importorskip("numba")
     result = invoke("warmup")
     assert result.exit_code == 0
-    assert result.stdout.startswith("rollout kernel ready in ")
+    first, second = result.stdout.splitlines()[:2]
+    assert first.startswith("compiling relplan's kernels into numba's cache")
+    assert second.startswith("rollout kernel ready in ")
     cache, entries = about.numba_cache()
     assert cache is not None and entries > 0
     assert f"numba cache: {cache}, {entries} functions" in result.stdout
+
+
+def test_warmup_does_not_tell_its_user_to_run_warmup(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("numba")
+    monkeypatch.setattr(kernel, "_NOTICED", set())
+    monkeypatch.setattr(kernel.os.path, "exists", lambda path: False)  # as if nothing cached
+    result = invoke("warmup")
+    assert result.exit_code == 0
+    assert "compiling relplan's kernels" in result.stdout
+    assert "compiling the" not in result.stderr  # the per-part notices, hint included
 
 
 def test_warmup_without_numba_says_there_is_nothing_to_compile(

@@ -61,11 +61,19 @@ def warmup() -> float:
         def action_values(self, bs, applicable):
             raise NotImplementedError
 
-    row = make_simulator_for(task).reset(1, np.random.default_rng(0))
+    sim = make_simulator_for(task)
     for opts, h in (
         (THTSOptions(rollouts=8), None),
         (THTSOptions(rollouts=8, backup="maxuct", depth=2), _Zero()),
         (THTSOptions(rollouts=8, backup="maxuct", init="heuristic"), _Zero()),
     ):
-        THTSPlanner(task, opts, h).plan(row, np.random.default_rng(0))
+        rng = np.random.default_rng(0)
+        row = sim.reset(1, rng)
+        planner = THTSPlanner(task, opts, h)
+        # two real steps: the second finds the state reached in the tree and keeps its
+        # subtree (find_reached, compact), code a first decision never runs
+        for _ in range(2):
+            if row.success[0] or row.dead_end[0] or row.truncated[0]:
+                break
+            sim.step(row, np.array([planner.plan(row, rng).action]), rng)
     return time.perf_counter() - start
