@@ -68,6 +68,7 @@ class RelaxedOperator:
     duration: float  # time it takes; kind "running": the remaining timer (see timer_fact)
     source: int = -1  # the decision or world-rule index (-1 for "running")
     outcome: int = -1  # the outcome index within that rule
+    origin: str = ""  # whose index ``source`` is: "decision" or "world" ("" for "running")
     timer_fact: int = -1  # kind "running": the activity whose remaining timer is the time
 
 
@@ -132,7 +133,9 @@ def determinise(task: GroundTask) -> Determinisation:
                 continue
             label = rule.name + (f" #{k + 1}" if many else "")
             ops.append(
-                RelaxedOperator(label, kind, pre, _adds(effect, not_of), cost, 0.0, rule.index, k)
+                RelaxedOperator(
+                    label, kind, pre, _adds(effect, not_of), cost, 0.0, rule.index, k, kind
+                )
             )
             for act, dur in effect.starts:
                 term = task.terminates.get(act)
@@ -148,6 +151,7 @@ def determinise(task: GroundTask) -> Determinisation:
                         float(dur),
                         rule.index,
                         k,
+                        kind,
                     )
                 )
 
@@ -180,26 +184,53 @@ def determinise(task: GroundTask) -> Determinisation:
     )
 
 
-def without_risky_outcomes(det: Determinisation) -> Determinisation:
-    """The determinisation without the outcomes of world rules that could have gone into a
-    declared dead end: where a random world rule (an activity's end, say) has an outcome
-    that adds a fact some ``deadend`` conjunction needs, its other outcomes are dropped, so
-    that a relaxed plan cannot count on the rule's luck. (The dangerous outcome itself
-    stays: it only adds the dead end's facts.) The estimate of the safe ways to the goal;
-    inf where only risky ones lead there (see relplan.plan.thts.risk)."""
+def without_risky_outcomes(
+    det: Determinisation, fatal: frozenset[tuple[str, int, int]] = frozenset()
+) -> Determinisation:
+    """The determinisation without the outcomes of rules that could have gone into a dead
+    end: where a random world rule (an activity's end, say) has an outcome that adds a fact
+    some ``deadend`` conjunction needs, or a random rule has an outcome in ``fatal``
+    (``(kind, rule index, outcome)``, kind "decision" or "world": undeclared dead ends, as
+    :func:`relplan.plan.fatal.fatal_outcomes` finds them), its other outcomes are dropped,
+    so that a relaxed plan cannot count on the rule's luck. (The dangerous outcome itself
+    stays: it only adds what the dead end has.) The estimate of the safe ways to the goal;
+    inf where only risky ones lead there (see relplan.plan.thts.risk).
+
+    A lucky outcome of a world rule that an activity's end triggers stays for an activity
+    *running in the state* (the operator then also needs its running fact): that gamble is
+    taken already, and the search weighs its odds exactly (:mod:`relplan.plan.thts.risk`);
+    dropping it would value the state as if the activity could only end badly, or, where
+    that leaves no safe way, fall back on the estimate that counts on every future gamble."""
     task = det.task
     deadly = {f for c in task.deadends for f in c.pos}
-    risky: set[tuple[int, int]] = set()
+    bad: dict[tuple[str, int], set[int]] = {}
+    for kind, index, k in fatal:
+        bad.setdefault((kind, index), set()).add(k)
     for w in task.world_rules:
-        if len(w.outcomes) < 2:
-            continue
-        bad = {k for k, e in enumerate(w.outcomes) if deadly & {*e.adds}}
-        if bad:
-            risky.update((w.index, k) for k in range(len(w.outcomes)) if k not in bad)
-    ops = tuple(
-        op for op in det.operators if not (op.kind == "world" and (op.source, op.outcome) in risky)
-    )
-    return replace(det, operators=ops)
+        if len(w.outcomes) > 1:
+            declared = {k for k, e in enumerate(w.outcomes) if deadly & {*e.adds}}
+            if declared:
+                bad.setdefault(("world", w.index), set()).update(declared)
+    rules = {"decision": task.decisions, "world": task.world_rules}
+    risky = {
+        (kind, index, k)
+        for (kind, index), ks in bad.items()
+        for k in range(len(rules[kind][index].outcomes))
+        if k not in ks
+    }
+    n_task = len(task.facts)
+    run_fact = {
+        task.terminates[a]: n_task + len(det.negated) + j for j, a in enumerate(det.running)
+    }
+    ops: list[RelaxedOperator] = []
+    for op in det.operators:
+        if (op.origin, op.source, op.outcome) not in risky:
+            ops.append(op)
+        elif op.kind == "world":
+            running = [run_fact[f] for f in op.pre if f in run_fact]
+            if running:
+                ops.append(replace(op, pre=tuple(sorted({*op.pre, *running}))))
+    return replace(det, operators=tuple(ops))
 
 
 def _adds(effect: Effect, not_of: dict[int, int]) -> tuple[int, ...]:

@@ -132,17 +132,33 @@ def test_a_deadline_the_agents_can_beat_is_no_risk_until_the_next_wait_ends_it(d
     assert _masses(planner, w, t)[0] == 1.0
 
 
-def test_the_safe_determinisation_drops_the_lucky_outcomes_of_risky_ends(risky):
+def test_the_safe_determinisation_keeps_lucky_ends_only_for_running_activities(risky):
     task, planner = risky
     h = planner_h(task)
     det = h.determinisation
     safe = without_risky_outcomes(det)
-    gone = {op.name for op in det.operators} - {op.name for op in safe.operators}
-    # the good outcomes of the two risky ends, for both agents and items (8 operators)
-    assert len(gone) == 8
-    assert all(n.startswith(("end_risky", "end_slow")) and n.endswith("#1") for n in gone)
-    # the ends that break stay: they only add the dead end's facts
+    changed = {op.name: op for op in safe.operators}
+    changed = {n: op for n, op in changed.items() if op not in det.operators}
+    # the good outcomes of the two risky ends, for both agents and items (8 operators), now
+    # need their activity running in the state: a gamble taken already, not a future one
+    assert len(changed) == 8
+    for name, op in changed.items():
+        assert name.startswith(("end_risky", "end_slow")) and name.endswith("#1")
+        activity = name.split(" #")[0].replace("end_", "", 1)  # "risky R1 A"
+        assert det.fact_names.index(f"(running {activity})") in op.pre
+    assert len(safe.operators) == len(det.operators)
+    # the ends that break stay as they are: they only add the dead end's facts
     assert any(op.name.startswith("end_risky") and op.name.endswith("#2") for op in safe.operators)
+    # from the start (nothing running) the safe estimate takes the safe way: 2 activities
+    # of 2 decisions each per item, against 2 per item the risky way
+    start = np.zeros(task.n_facts, dtype=bool)
+    h_full = h_add_one(
+        compile_relaxed(task, "decisions", det, "ignore"), start, np.zeros(start.size)
+    )
+    h_safe = h_add_one(
+        compile_relaxed(task, "decisions", safe, "ignore"), start, np.zeros(start.size)
+    )
+    assert (h_full, h_safe) == (4.0, 8.0)
 
 
 def test_a_leaf_value_weighs_the_risk(risky):

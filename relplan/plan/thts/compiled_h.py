@@ -27,6 +27,7 @@ import numpy as np
 
 from relplan.ground.task import GroundTask
 from relplan.plan.determinise import without_risky_outcomes
+from relplan.plan.fatal import fatal_outcomes
 from relplan.plan.relaxation import (
     H_MAX,
     RelaxedTables,
@@ -79,8 +80,9 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
         # dead end was possible), falling back on the full one where only risky ways lead
         task = heuristic.task
-        safe = without_risky_outcomes(heuristic.determinisation)
-        if len(safe.operators) < len(heuristic.determinisation.operators):
+        fatal = fatal_outcomes(task, heuristic.dead_tables)
+        safe = without_risky_outcomes(heuristic.determinisation, fatal)
+        if safe.operators != heuristic.determinisation.operators:
             st_ = compile_relaxed(task, "decisions", safe, heuristic.negative)
             if heuristic.time_tables is not None:
                 stt = compile_relaxed(task, "time", safe, heuristic.negative)
