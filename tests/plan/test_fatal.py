@@ -6,8 +6,11 @@ from __future__ import annotations
 import numpy as np
 from testsupport import task_from_text
 
+from relplan.plan.defaults import DEFAULT, build_planner
 from relplan.plan.determinise import without_risky_outcomes
+from relplan.plan.episode import run_episodes
 from relplan.plan.fatal import fatal_outcomes
+from relplan.plan.heuristic import HeuristicRequest, make_heuristic
 from relplan.plan.relaxation import compile_relaxed, h_add_one
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic
 
@@ -100,3 +103,94 @@ def test_the_safe_estimate_does_not_count_on_the_bridge():
     safe2 = without_risky_outcomes(det2, fatal_outcomes(task, h.dead_tables))
     assert h_add_one(compile_relaxed(task, "decisions", det2, "ignore"), start, none) == 4.0
     assert np.isinf(h_add_one(compile_relaxed(task, "decisions", safe2, "ignore"), start, none))
+
+
+# Four cars must cross a river. The ferry takes one car at a time; a crossing takes 1.5 or
+# 2.5 and, with 0.1, the current pushes the ferry back to the bank it left. The old bridge
+# is quicker (1.0) but a car falls through with 0.2 and is lost, a dead end nobody
+# declares. The optimum (relplan solve --with-horizon): P* 1, 31.6 decisions, return 48.9,
+# all by ferry.
+FERRY = """
+domain ferry
+types { car, bank }
+objects {
+  C1, C2, C3, C4 : car
+  L, R : bank
+}
+predicates {
+  (at car bank)
+  (ferry_at bank)
+  (onboard car)
+  (loaded)
+  (moving)
+  (other bank bank)
+  (lost car)
+  (driving car)
+}
+activities {
+  (boarding car)
+  (unloading car)
+  (crossing bank bank)
+  (onbridge car bank bank)
+}
+options { wait = on  discount = 1.0  horizon = 60 }
+rewards { goal = 100  step_cost = 1  time_cost = 1 }
+DecisionRule board {
+  C: car, B: bank
+  { (at C B) (ferry_at B) (loaded)! (moving)! (driving C)! }
+  { (boarding C)=0.5 (loaded) (moving) (at C B)! (driving C) }
+}
+Rule boarded {
+  C: car
+  { (Terminate boarding C) }
+  { (Terminate boarding C)! (boarding C)! (moving)! (driving C)! (onboard C) }
+}
+DecisionRule sail {
+  B: bank, B2: bank
+  { (ferry_at B) (other B B2) (moving)! }
+  { (crossing B B2)=discrete(1.5 2.5 p=[.5 .5]) (moving) (ferry_at B)! }
+}
+Rule sailed {
+  B: bank, B2: bank
+  { (Terminate crossing B B2) }
+  { (Terminate crossing B B2)! (crossing B B2)! (moving)! (ferry_at B2) }
+  { (Terminate crossing B B2)! (crossing B B2)! (moving)! (ferry_at B) }
+  p=[.9 .1]
+}
+DecisionRule unload {
+  C: car, B: bank
+  { (onboard C) (ferry_at B) (moving)! }
+  { (unloading C)=0.5 (moving) (onboard C)! (driving C) }
+}
+Rule unloaded {
+  C: car, B: bank
+  { (Terminate unloading C) (ferry_at B) }
+  { (Terminate unloading C)! (unloading C)! (moving)! (loaded)! (driving C)! (at C B) }
+}
+DecisionRule bridge {
+  C: car, B: bank, B2: bank
+  { (at C B) (other B B2) (driving C)! }
+  { (onbridge C B B2)=1.0 (at C B)! (driving C) }
+}
+Rule bridged {
+  C: car, B: bank, B2: bank
+  { (Terminate onbridge C B B2) }
+  { (Terminate onbridge C B B2)! (onbridge C B B2)! (driving C)! (at C B2) }
+  { (Terminate onbridge C B B2)! (onbridge C B B2)! (driving C)! (lost C) }
+  p=[.8 .2]
+}
+start { (at C1 L) (at C2 L) (at C3 L) (at C4 L) (ferry_at L) (other L R) (other R L) }
+goal { (at C1 R) (at C2 R) (at C3 R) (at C4 R) }
+"""
+
+
+def test_the_default_planner_takes_the_ferry():
+    # the fall known fatal: the estimate does not count on the bridge, and the tree's
+    # initial samples count its risk exactly; without that (fatal_outcomes planted to
+    # find nothing) 5 of 6 episodes in 50.8 decisions, the cars loaded and unloaded at
+    # the same bank while the bridge looked like the way
+    task = task_from_text(FERRY, "ferry.rules")
+    h = make_heuristic(DEFAULT.heuristic, HeuristicRequest(task=task, quiet=True))
+    runs = run_episodes(task, build_planner(task, DEFAULT, h), 6, seed=0)
+    assert runs.success_rate == 1.0
+    assert np.mean([e.steps for e in runs.episodes]) <= 36.0

@@ -19,7 +19,7 @@ from relplan.plan.relaxed_heuristic import value_of
 from relplan.plan.thts import THTSOptions, THTSPlanner
 from relplan.plan.thts.backup import chance_value
 from relplan.plan.thts.compiled_h import learned_terms, queue_terms, relaxed_value, wait_risk
-from relplan.plan.thts.risk import dead_masses
+from relplan.plan.thts.risk import dead_masses, risk_tables
 from relplan.plan.thts.select import MAXUCT
 from relplan.sim import step as ST
 
@@ -102,7 +102,19 @@ def test_the_dead_end_mass_of_running_activities(risky):
 
 def test_an_undeclared_dead_end_is_found_by_h_max():
     task, planner = _planner(UNDECLARED, "undeclared.rules", risk=True)
-    ok, declared, proven, _ = _masses(planner, *_after(task, planner, "start_risky R1 A"))
+    w, t = _after(task, planner, "start_risky R1 A")
+    # random play showed the break fatal (relplan.plan.fatal): known, as a declared one
+    assert planner.rx.risk.any_fatal[0]
+    ok, declared, proven, _ = _masses(planner, w, t)
+    assert (ok, declared, proven) == pytest.approx((0.6, 0.4, 0.0))
+    # without that knowledge h_max finds it in the state
+    rx = planner.rx
+    unknown = risk_tables(planner.st, rx.dead_tables, clock=rx.risk.clock)
+    planner.rx = rx._replace(risk=unknown)
+    try:
+        ok, declared, proven, _ = _masses(planner, w, t)
+    finally:
+        planner.rx = rx
     assert (ok, declared, proven) == pytest.approx((0.6, 0.0, 0.4))
 
 
@@ -429,8 +441,17 @@ def test_ends_in_the_same_wait_are_valued_jointly(declared):
     task, planner = _planner(text, "fire.rules", risk=True)
     w, t = _after(task, planner, "spray_it C")
     ok, by_declared, by_hmax, wait = _masses(planner, w, t, next_only=True)
-    lost = (0.4, 0.0) if declared else (0.0, 0.4)
-    assert (ok, by_declared, by_hmax, wait) == pytest.approx((0.6, *lost, 1.0))
+    # undeclared, random play shows the failed spray fatal (the collapse always comes with
+    # it here: relplan.plan.fatal), so the mass is known as a declared one's is
+    assert (ok, by_declared, by_hmax, wait) == pytest.approx((0.6, 0.4, 0.0, 1.0))
+    if not declared:  # without that knowledge, h_max on the joint outcomes finds it
+        rx = planner.rx
+        planner.rx = rx._replace(risk=risk_tables(planner.st, rx.dead_tables, clock=rx.risk.clock))
+        try:
+            masses = _masses(planner, w, t, next_only=True)
+        finally:
+            planner.rx = rx
+        assert masses == pytest.approx((0.6, 0.0, 0.4, 1.0))
     # what the engine does from that state: the WAIT loses the fire when the spray fails
     st, sc = planner.st, ST.scratch_for(planner.st)
     outcomes = []

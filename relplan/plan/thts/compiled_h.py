@@ -37,7 +37,7 @@ from relplan.plan.relaxation import (
     new_scratch,
 )
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
-from relplan.plan.thts.risk import RiskTables, dead_masses, risk_tables
+from relplan.plan.thts.risk import RiskTables, dead_masses, risk_off, risk_tables
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.ref import ref_class
@@ -78,9 +78,11 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
     st_, stt = t, tt
     if rk.on[0]:
         # the estimate on the safe ways (relaxed plans that do not count on luck where a
-        # dead end was possible), falling back on the full one where only risky ways lead
+        # dead end was possible), falling back on the full one where only risky ways lead;
+        # the outcomes known fatal are valued as declared dead ends in the risk too
         task = heuristic.task
         fatal = fatal_outcomes(task, heuristic.dead_tables)
+        rk = risk_tables(st, dt, on=risk, clock=clock_for(heuristic), fatal=fatal)
         safe = without_risky_outcomes(heuristic.determinisation, fatal)
         if safe.operators != heuristic.determinisation.operators:
             st_ = compile_relaxed(task, "decisions", safe, heuristic.negative)
@@ -116,6 +118,7 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
     reads it where the search queues a state for the Python heuristic."""
     h = RelaxedHeuristic(task, "hmax")  # negative preconditions compiled (h_max's default)
     t = h.dead_tables
+    fatal = fatal_outcomes(task, t)
     sc = new_scratch(t)
     no = np.array([False])
     return Relaxed(
@@ -129,7 +132,7 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
         h.params,
         np.array([-1]),
         no.copy(),
-        risk_tables(st, t, on=True, clock=clock_for(h)),
+        risk_tables(st, t, on=True, clock=clock_for(h), fatal=fatal),
         t,
         sc,
         t,
@@ -163,25 +166,7 @@ def no_relaxed() -> Relaxed:
     tables, params = _stand_in()
     sc = new_scratch(tables)
     no = np.array([False])
-    off = RiskTables(
-        on=no.copy(),
-        proven=no.copy(),
-        ptr=np.zeros(1, dtype=np.int64),
-        rules=np.zeros(0, dtype=np.int64),
-        words=np.zeros((4, 1), dtype=np.uint64),
-        joint=np.zeros((2, 1), dtype=np.int64),
-        timers=np.zeros(1),
-        save_w=np.zeros(1, dtype=np.uint64),
-        save_t=np.zeros(1),
-        neg_of=np.full(1, -1, dtype=np.int64),
-        run_of=np.full(1, -1, dtype=np.int64),
-        reach=np.zeros(1, dtype=np.bool_),
-        queue=np.zeros(1, dtype=np.int64),
-        unsat=np.zeros(1, dtype=np.int64),
-        clock_on=no.copy(),
-        clock=tables,
-        clock_scratch=sc,
-    )
+    off = risk_off(tables)
     return Relaxed(
         tables,
         sc,

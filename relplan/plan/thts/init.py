@@ -178,8 +178,9 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
                     and waits_for(rt, tree.timers[node], elapsed, soonest)
                 ):
                     waits += 1
-                    # declared dead ends only: an h_max test per outcome in every sample is
-                    # too dear; undeclared ones are valued at the sample's end
+                    # declared dead ends and outcomes known fatal only: an h_max test per
+                    # outcome in every sample is too dear; other undeclared ones are valued
+                    # at the sample's end
                     qw, vw, _ = wait_risk(
                         rx, st, rw, rt, wv.f_row, wv.f_timers, steps, np.bool_(False)
                     )
@@ -193,7 +194,7 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
                         # the dead-end part of this end is known: count it exactly, and go
                         # on with a draw of the rest (redrawn while it is a dead end)
                         tries = 0
-                        while tries < RETRIES and flag == DEAD_END:
+                        while tries < RETRIES and _counted_dead(rx, st, rw, rt, flag, wv):
                             tries += 1
                             copy_into(rw, rx.risk.save_w)
                             copy_into(rt, rx.risk.save_t)
@@ -269,3 +270,16 @@ def init_node(tree, st, node, wv, init_visits, samples, ends, key, sc, rx, mix):
     wv.pend[p] = node
     wv.n_pend[0] = p + 1
     return OK
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _counted_dead(rx, st, rw, rt, flag, wv):  # pragma: no cover - compiled
+    """Whether a sample's draw at a WAIT is a dead end whose mass the risk counted already:
+    a declared one (the engine says so), or, where outcomes are known fatal
+    (:mod:`relplan.plan.fatal`), a state h_max proves dead (only tested then)."""
+    if flag == DEAD_END:
+        return True
+    if flag != RUNNING or not rx.risk.any_fatal[0]:
+        return False
+    unpack(st, rw, rt, wv.f_row, wv.f_timers)
+    return np.isinf(evaluate_in(rx.dead_tables, rx.dead_scratch, wv.f_row, wv.f_timers, H_MAX))

@@ -93,6 +93,10 @@ class RiskTables(NamedTuple):
     run_of: np.ndarray  # (F,) int64: the running fact of each activity fact, -1: none
     joint: np.ndarray  # (2, R) int64 scratch: the rules ends at the same time fire, and
     # each one's number of outcomes
+    # (E,) bool: the world-rule effect rows whose outcome random play showed fatal
+    # (relplan.plan.fatal), valued as declared dead ends: known without an h_max test
+    fatal: np.ndarray
+    any_fatal: np.ndarray  # (1,) bool
     reach: np.ndarray  # (F_ext,) bool scratch: the closure
     queue: np.ndarray  # (F_ext,) int64 scratch
     unsat: np.ndarray  # (O,) int64 scratch
@@ -112,11 +116,14 @@ def risk_tables(
     on: bool = True,
     proven: bool = True,
     clock: RelaxedTables | None = None,
+    fatal: frozenset[tuple[str, int, int]] = frozenset(),
 ) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
     triggered by a ``Terminate`` fact has that fact as its trigger bit); ``dead``: the
     dead-end relaxation the avoidable-end test closes states on (None: risk off);
-    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot)."""
+    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot);
+    ``fatal``: outcomes known to be fatal (:func:`relplan.plan.fatal.fatal_outcomes`; its
+    world-rule ones are valued as declared dead ends)."""
     slot = clock if clock is not None else dead
     if slot is None:
         raise ValueError("risk_tables needs the dead-end or the clock relaxation")
@@ -136,6 +143,10 @@ def risk_tables(
         nn = dead.neg_src.shape[0]
         neg_of[dead.neg_src] = dead.n_facts + np.arange(nn)
         run_of[dead.run_src] = dead.n_facts + nn + np.arange(dead.run_src.shape[0])
+    fatal_rows = np.zeros(max(st.eff_add.shape[0], 1), dtype=np.bool_)
+    for kind, r, k in fatal:
+        if kind == "world":
+            fatal_rows[st.world_eff0[r] + k] = True
     return RiskTables(
         on=np.array([on and dead is not None and len(rules) > 0]),
         proven=np.array([proven]),
@@ -143,6 +154,8 @@ def risk_tables(
         rules=np.array(rules, dtype=np.int64),
         words=np.zeros((4, st.n_words), dtype=np.uint64),
         joint=np.zeros((2, max(st.n_world, 1)), dtype=np.int64),
+        fatal=fatal_rows,
+        any_fatal=np.array([bool(fatal_rows.any())]),
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
@@ -152,6 +165,32 @@ def risk_tables(
         queue=np.zeros(n_ext, dtype=np.int64),
         unsat=np.zeros(n_ops, dtype=np.int64),
         clock_on=np.array([clock is not None]),
+        clock=slot,
+        clock_scratch=new_scratch(slot),
+    )
+
+
+def risk_off(slot: RelaxedTables) -> RiskTables:
+    """Tables that value no risk (``on`` False), of the smallest shapes, for a search with
+    no relaxation; ``slot`` fills the relaxation fields the compiled code is typed on."""
+    return RiskTables(
+        on=np.array([False]),
+        proven=np.array([False]),
+        ptr=np.zeros(1, dtype=np.int64),
+        rules=np.zeros(0, dtype=np.int64),
+        words=np.zeros((4, 1), dtype=np.uint64),
+        joint=np.zeros((2, 1), dtype=np.int64),
+        fatal=np.zeros(1, dtype=np.bool_),
+        any_fatal=np.array([False]),
+        timers=np.zeros(1),
+        save_w=np.zeros(1, dtype=np.uint64),
+        save_t=np.zeros(1),
+        neg_of=np.full(1, -1, dtype=np.int64),
+        run_of=np.full(1, -1, dtype=np.int64),
+        reach=np.zeros(1, dtype=np.bool_),
+        queue=np.zeros(1, dtype=np.int64),
+        unsat=np.zeros(1, dtype=np.int64),
+        clock_on=np.array([False]),
         clock=slot,
         clock_scratch=new_scratch(slot),
     )
@@ -316,10 +355,12 @@ def _joint_masses(
             add_w[w] = np.uint64(0)
             del_w[w] = np.uint64(0)
         x = c
+        known = False  # some outcome of the combination is known fatal
         for i in range(m):  # combination c: one outcome of each firing rule (an odometer)
             k = x % nout[i]
             x //= nout[i]
             e = st.world_eff0[fire[i]] + k
+            known = known or rk.fatal[e]
             if nout[i] > 1:
                 p *= _outcome_p(st.world_thr, fire[i], k)
             for w in range(st.n_words):
@@ -329,7 +370,7 @@ def _joint_masses(
             w2[w] = (w1[w] & ~del_w[w]) | add_w[w]
         if p <= 0.0 or is_goal(st, w2):
             continue
-        declared = is_dead_end(st, w2)
+        declared = known or is_dead_end(st, w2)
         if not declared:
             if not (proven and rk.proven[0]):
                 continue
@@ -419,7 +460,7 @@ def dead_masses(
                 if is_goal(st, w2):
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
-                declared = is_dead_end(st, w2)
+                declared = rk.fatal[e] or is_dead_end(st, w2)
                 if not declared:
                     if not (proven and rk.proven[0]):
                         continue
