@@ -80,10 +80,10 @@ def _after(task, planner, *names):
     return w, t
 
 
-def _masses(planner, w, t, next_only=False):
+def _masses(planner, w, t, next_only=False, proven=True):
     rx, f = planner.rx, np.zeros(planner.st.n_facts, dtype=bool)
     args = (rx.risk, planner.st, rx.dead_tables, rx.dead_scratch, w, t, f, np.zeros(f.size))
-    return dead_masses(*args, next_only, True)
+    return dead_masses(*args, next_only, proven)
 
 
 def test_the_dead_end_mass_of_running_activities(risky):
@@ -103,19 +103,18 @@ def test_the_dead_end_mass_of_running_activities(risky):
 def test_an_undeclared_dead_end_is_found_by_h_max():
     task, planner = _planner(UNDECLARED, "undeclared.rules", risk=True)
     w, t = _after(task, planner, "start_risky R1 A")
-    # random play showed the break fatal (relplan.plan.fatal): known, as a declared one
-    assert planner.rx.risk.any_fatal[0]
     ok, declared, proven, _ = _masses(planner, w, t)
-    assert (ok, declared, proven) == pytest.approx((0.6, 0.4, 0.0))
-    # without that knowledge h_max finds it in the state
+    assert (ok, declared, proven) == pytest.approx((0.6, 0.0, 0.4))
+    # where no h_max test is made (the initial samples), the break is still known:
+    # random play showed it fatal (relplan.plan.fatal), and it counts as a declared one
+    assert planner.rx.risk.any_fatal[0]
+    assert _masses(planner, w, t, proven=False)[:3] == pytest.approx((0.6, 0.4, 0.0))
     rx = planner.rx
-    unknown = risk_tables(planner.st, rx.dead_tables, clock=rx.risk.clock)
-    planner.rx = rx._replace(risk=unknown)
-    try:
-        ok, declared, proven, _ = _masses(planner, w, t)
+    planner.rx = rx._replace(risk=risk_tables(planner.st, rx.dead_tables, clock=rx.risk.clock))
+    try:  # without that knowledge the untested masses miss it
+        assert _masses(planner, w, t, proven=False)[:3] == pytest.approx((1.0, 0.0, 0.0))
     finally:
         planner.rx = rx
-    assert (ok, declared, proven) == pytest.approx((0.6, 0.0, 0.4))
 
 
 COURIER = (DOMAINS / "courier-deadline.rules").read_text()
@@ -441,17 +440,12 @@ def test_ends_in_the_same_wait_are_valued_jointly(declared):
     task, planner = _planner(text, "fire.rules", risk=True)
     w, t = _after(task, planner, "spray_it C")
     ok, by_declared, by_hmax, wait = _masses(planner, w, t, next_only=True)
-    # undeclared, random play shows the failed spray fatal (the collapse always comes with
-    # it here: relplan.plan.fatal), so the mass is known as a declared one's is
-    assert (ok, by_declared, by_hmax, wait) == pytest.approx((0.6, 0.4, 0.0, 1.0))
-    if not declared:  # without that knowledge, h_max on the joint outcomes finds it
-        rx = planner.rx
-        planner.rx = rx._replace(risk=risk_tables(planner.st, rx.dead_tables, clock=rx.risk.clock))
-        try:
-            masses = _masses(planner, w, t, next_only=True)
-        finally:
-            planner.rx = rx
-        assert masses == pytest.approx((0.6, 0.0, 0.4, 1.0))
+    lost = (0.4, 0.0) if declared else (0.0, 0.4)
+    assert (ok, by_declared, by_hmax, wait) == pytest.approx((0.6, *lost, 1.0))
+    # untested (the initial samples), the undeclared loss is known from random play
+    # (relplan.plan.fatal: the collapse always comes with the failed spray here)
+    untested = _masses(planner, w, t, next_only=True, proven=False)
+    assert untested == pytest.approx((0.6, 0.4, 0.0, 1.0))
     # what the engine does from that state: the WAIT loses the fire when the spray fails
     st, sc = planner.st, ST.scratch_for(planner.st)
     outcomes = []

@@ -94,7 +94,7 @@ class RiskTables(NamedTuple):
     joint: np.ndarray  # (2, R) int64 scratch: the rules ends at the same time fire, and
     # each one's number of outcomes
     # (E,) bool: the world-rule effect rows whose outcome random play showed fatal
-    # (relplan.plan.fatal), valued as declared dead ends: known without an h_max test
+    # (relplan.plan.fatal), valued as declared dead ends where no h_max test is made
     fatal: np.ndarray
     any_fatal: np.ndarray  # (1,) bool
     reach: np.ndarray  # (F_ext,) bool scratch: the closure
@@ -347,6 +347,7 @@ def _joint_masses(
             combos *= n
             if combos > MAX_JOINT:
                 return -1.0, 0.0, 0.0
+    tested = proven and rk.proven[0]  # undeclared dead ends get an h_max test
     q_dec = 0.0
     q_pro = 0.0
     for c in range(combos):
@@ -355,12 +356,12 @@ def _joint_masses(
             add_w[w] = np.uint64(0)
             del_w[w] = np.uint64(0)
         x = c
-        known = False  # some outcome of the combination is known fatal
+        known = False  # some outcome of the combination is known fatal (used untested only)
         for i in range(m):  # combination c: one outcome of each firing rule (an odometer)
             k = x % nout[i]
             x //= nout[i]
             e = st.world_eff0[fire[i]] + k
-            known = known or rk.fatal[e]
+            known = known or (rk.fatal[e] and not tested)
             if nout[i] > 1:
                 p *= _outcome_p(st.world_thr, fire[i], k)
             for w in range(st.n_words):
@@ -427,6 +428,7 @@ def dead_masses(
             )
             if ok >= 0.0:
                 return min(ok, 1.0), q_dec, q_pro, wait
+    tested = proven and rk.proven[0]  # undeclared dead ends get an h_max test
     ok = 1.0
     q_dec_all = 0.0
     q_pro_all = 0.0
@@ -460,7 +462,9 @@ def dead_masses(
                 if is_goal(st, w2):
                     continue
                 p = _outcome_p(st.world_thr, r, k) if n > 1 else 1.0
-                declared = rk.fatal[e] or is_dead_end(st, w2)
+                # an outcome known fatal (relplan.plan.fatal) stands in for the h_max test
+                # where there is none; where there is, the state itself decides
+                declared = (rk.fatal[e] and not tested) or is_dead_end(st, w2)
                 if not declared:
                     if not (proven and rk.proven[0]):
                         continue
