@@ -58,7 +58,12 @@ def fatal_outcomes(
     """The outcomes of random rules that random play from the start showed to be fatal
     where a sibling outcome was not (module docstring); ``dead``: the dead-end tables
     (h_max with negative preconditions compiled)."""
-    random_rules = [r for r in (*task.decisions, *task.world_rules) if _live_outcomes(r) > 1]
+    random_rules = [
+        (kind, r)
+        for kind, rules in (("decision", task.decisions), ("world", task.world_rules))
+        for r in rules
+        if _live_outcomes(r) > 1
+    ]
     if not random_rules:
         return frozenset()
     rng = np.random.default_rng(seed)
@@ -71,8 +76,8 @@ def fatal_outcomes(
     for _ in range(states):
         if probe.trials >= trials:
             break
-        if probe.dead(set(state.facts), state.timer_dict()):
-            state = R.reset(task, draws)  # nothing left to decide here: start again
+        if R.is_goal(task, state.facts) or probe.dead(set(state.facts), state.timer_dict()):
+            state = R.reset(task, draws)  # nothing left to learn here: start again
             continue
         for kind, rule, chosen, facts, timers in _next_firings(task, state, draws):
             key = (kind, rule.rule)
@@ -90,12 +95,11 @@ def fatal_outcomes(
     # fatal wherever it was seen: an outcome fatal in some states only (a truck stuck for
     # good while another can still do the work) is the per-state risk's to weigh
     fatal = {o for o in fatal_in if o not in alive_in}
-    kinds = {id(r): "decision" for r in task.decisions}
     return frozenset(
-        (kinds.get(id(r), "world"), r.index, k)
-        for r in random_rules
+        (kind, r.index, k)
+        for kind, r in random_rules
         for k in range(len(r.outcomes))
-        if (kinds.get(id(r), "world"), r.rule, k) in fatal
+        if (kind, r.rule, k) in fatal
     )
 
 
@@ -109,8 +113,7 @@ class _Probe:
         self._timers = np.zeros(task.n_facts, dtype=np.float64)
 
     def dead(self, facts: set[int], timers: dict[int, float]) -> bool:
-        if R.is_goal(self.task, facts):
-            return True  # an end too: nothing to learn past it
+        """A declared dead end, or one h_max proves."""
         if R.is_dead_end(self.task, facts):
             return True
         self._facts[:] = False

@@ -3,6 +3,8 @@ that leaves their lucky siblings out."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from testsupport import task_from_text
 
@@ -99,7 +101,7 @@ def test_the_safe_estimate_does_not_count_on_the_bridge():
     # that ends it) counting on the bridge, none without it (the safe estimate is inf, and
     # the search falls back on the full one)
     no_swim = [op for op in det.operators if not op.name.startswith("swim")]
-    det2 = det.__class__(**{**det.__dict__, "operators": tuple(no_swim)})
+    det2 = dataclasses.replace(det, operators=tuple(no_swim))
     safe2 = without_risky_outcomes(det2, fatal_outcomes(task, h.dead_tables))
     assert h_add_one(compile_relaxed(task, "decisions", det2, "ignore"), start, none) == 4.0
     assert np.isinf(h_add_one(compile_relaxed(task, "decisions", safe2, "ignore"), start, none))

@@ -37,7 +37,7 @@ from relplan.plan.relaxation import (
     new_scratch,
 )
 from relplan.plan.relaxed_heuristic import RelaxedHeuristic, ValueParams, value_of, value_params
-from relplan.plan.thts.risk import RiskTables, dead_masses, risk_off, risk_tables
+from relplan.plan.thts.risk import RiskTables, dead_masses, risk_off, risk_tables, with_fatal
 from relplan.plan.thts.step import unpack
 from relplan.sim.jit import njit
 from relplan.sim.ref import ref_class
@@ -82,7 +82,7 @@ def relaxed_for(heuristic: object, st: StepTask, risk: bool = False) -> Relaxed 
         # the outcomes known fatal are valued as declared dead ends in the risk too
         task = heuristic.task
         fatal = fatal_outcomes(task, heuristic.dead_tables)
-        rk = risk_tables(st, dt, on=risk, clock=clock_for(heuristic), fatal=fatal)
+        rk = with_fatal(rk, st, fatal)
         safe = without_risky_outcomes(heuristic.determinisation, fatal)
         if safe.operators != heuristic.determinisation.operators:
             st_ = compile_relaxed(task, "decisions", safe, heuristic.negative)
@@ -118,7 +118,6 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
     reads it where the search queues a state for the Python heuristic."""
     h = RelaxedHeuristic(task, "hmax")  # negative preconditions compiled (h_max's default)
     t = h.dead_tables
-    fatal = fatal_outcomes(task, t)
     sc = new_scratch(t)
     no = np.array([False])
     return Relaxed(
@@ -132,7 +131,7 @@ def risk_only(task: GroundTask, st: StepTask) -> Relaxed:
         h.params,
         np.array([-1]),
         no.copy(),
-        risk_tables(st, t, on=True, clock=clock_for(h), fatal=fatal),
+        with_fatal(risk_tables(st, t, on=True, clock=clock_for(h)), st, fatal_outcomes(task, t)),
         t,
         sc,
         t,
@@ -221,11 +220,9 @@ def relaxed_value(rx, st, words, timers, facts, ftimers, steps):  # pragma: no c
 
 
 @njit(cache=True, nogil=True, _nrt=False, inline="always")
-def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
-    """(P_ok, V_dead) of the state: the chance that no running activity ends in a dead end
-    and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
-    ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
-    ok, _, _, wait = dead_masses(
+def _masses(rx, st, words, timers, facts, ftimers, next_only, proven):  # pragma: no cover
+    """:func:`.risk.dead_masses` on the search's risk tables and dead-end relaxation."""
+    return dead_masses(
         rx.risk,
         st,
         rx.dead_tables,
@@ -234,9 +231,17 @@ def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover 
         timers,
         facts,
         ftimers,
-        np.bool_(False),
-        np.bool_(True),
+        next_only,
+        proven,
     )
+
+
+@njit(cache=True, nogil=True, _nrt=False, inline="always")
+def end_risk(rx, st, words, timers, facts, ftimers, steps):  # pragma: no cover - compiled
+    """(P_ok, V_dead) of the state: the chance that no running activity ends in a dead end
+    and the value of those dead ends (:mod:`.risk`; (1, 0) when nothing can end in one).
+    ``facts``/``ftimers`` are overwritten (h_max's tests of the outcomes)."""
+    ok, _, _, wait = _masses(rx, st, words, timers, facts, ftimers, np.bool_(False), np.bool_(True))
     if ok < 1.0:
         return ok, _dead_value(rx, st, wait, steps)
     return 1.0, 0.0
@@ -313,18 +318,7 @@ def wait_risk(rx, st, words, timers, facts, ftimers, steps, proven):  # pragma: 
     risk is not valued. ``proven`` False: declared dead ends only (cheaper)."""
     if not rx.risk.on[0]:
         return 0.0, 0.0, False
-    ok, declared, by_hmax, wait = dead_masses(
-        rx.risk,
-        st,
-        rx.dead_tables,
-        rx.dead_scratch,
-        words,
-        timers,
-        facts,
-        ftimers,
-        np.bool_(True),
-        proven,
-    )
+    ok, _, by_hmax, wait = _masses(rx, st, words, timers, facts, ftimers, np.bool_(True), proven)
     if ok >= 1.0:
         return 0.0, 0.0, False
     return 1.0 - ok, _dead_value(rx, st, wait, steps), by_hmax > 0.0

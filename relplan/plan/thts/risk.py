@@ -91,8 +91,8 @@ class RiskTables(NamedTuple):
     # the avoidable-end test (module docstring), on the dead-end relaxation's extended facts
     neg_of: np.ndarray  # (F,) int64: the not-fact of each task fact, -1: none
     run_of: np.ndarray  # (F,) int64: the running fact of each activity fact, -1: none
-    joint: np.ndarray  # (2, R) int64 scratch: the rules ends at the same time fire, and
-    # each one's number of outcomes
+    joint: np.ndarray  # (3, R) int64 scratch: the rules ends at the same time fire, each
+    # one's number of outcomes, and the effect row a combination chose for each
     # (E,) bool: the world-rule effect rows whose outcome random play showed fatal
     # (relplan.plan.fatal), valued as declared dead ends where no h_max test is made
     fatal: np.ndarray
@@ -116,14 +116,12 @@ def risk_tables(
     on: bool = True,
     proven: bool = True,
     clock: RelaxedTables | None = None,
-    fatal: frozenset[tuple[str, int, int]] = frozenset(),
 ) -> RiskTables:
     """The rules each activity's end fires, from the step task's trigger tables (a rule
     triggered by a ``Terminate`` fact has that fact as its trigger bit); ``dead``: the
     dead-end relaxation the avoidable-end test closes states on (None: risk off);
-    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot);
-    ``fatal``: outcomes known to be fatal (:func:`relplan.plan.fatal.fatal_outcomes`; its
-    world-rule ones are valued as declared dead ends)."""
+    ``clock``: the time relaxation (None: no goal time known; ``dead`` fills the slot).
+    No outcome is known fatal (:func:`with_fatal` adds them)."""
     slot = clock if clock is not None else dead
     if slot is None:
         raise ValueError("risk_tables needs the dead-end or the clock relaxation")
@@ -143,19 +141,15 @@ def risk_tables(
         nn = dead.neg_src.shape[0]
         neg_of[dead.neg_src] = dead.n_facts + np.arange(nn)
         run_of[dead.run_src] = dead.n_facts + nn + np.arange(dead.run_src.shape[0])
-    fatal_rows = np.zeros(max(st.eff_add.shape[0], 1), dtype=np.bool_)
-    for kind, r, k in fatal:
-        if kind == "world":
-            fatal_rows[st.world_eff0[r] + k] = True
     return RiskTables(
         on=np.array([on and dead is not None and len(rules) > 0]),
         proven=np.array([proven]),
         ptr=ptr,
         rules=np.array(rules, dtype=np.int64),
         words=np.zeros((4, st.n_words), dtype=np.uint64),
-        joint=np.zeros((2, max(st.n_world, 1)), dtype=np.int64),
-        fatal=fatal_rows,
-        any_fatal=np.array([bool(fatal_rows.any())]),
+        joint=np.zeros((3, max(st.n_world, 1)), dtype=np.int64),
+        fatal=np.zeros(max(st.eff_add.shape[0], 1), dtype=np.bool_),
+        any_fatal=np.array([False]),
         timers=np.zeros(max(st.n_timers, 1)),
         save_w=np.zeros(st.n_words, dtype=np.uint64),
         save_t=np.zeros(max(st.n_timers, 1)),
@@ -170,6 +164,17 @@ def risk_tables(
     )
 
 
+def with_fatal(rk: RiskTables, st: StepTask, fatal: frozenset[tuple[str, int, int]]) -> RiskTables:
+    """``rk`` with the outcomes in ``fatal`` known fatal (:func:`relplan.plan.fatal.
+    fatal_outcomes`): its world-rule ones are valued as declared dead ends where no h_max
+    test is made."""
+    rows = np.zeros_like(rk.fatal)
+    for kind, r, k in fatal:
+        if kind == "world":
+            rows[st.world_eff0[r] + k] = True
+    return rk._replace(fatal=rows, any_fatal=np.array([bool(rows.any())]))
+
+
 def risk_off(slot: RelaxedTables) -> RiskTables:
     """Tables that value no risk (``on`` False), of the smallest shapes, for a search with
     no relaxation; ``slot`` fills the relaxation fields the compiled code is typed on."""
@@ -179,7 +184,7 @@ def risk_off(slot: RelaxedTables) -> RiskTables:
         ptr=np.zeros(1, dtype=np.int64),
         rules=np.zeros(0, dtype=np.int64),
         words=np.zeros((4, 1), dtype=np.uint64),
-        joint=np.zeros((2, 1), dtype=np.int64),
+        joint=np.zeros((3, 1), dtype=np.int64),
         fatal=np.zeros(1, dtype=np.bool_),
         any_fatal=np.array([False]),
         timers=np.zeros(1),
@@ -324,7 +329,7 @@ def _joint_masses(
     :data:`MAX_JOINT` combinations, not valued here."""
     T = st.n_timers
     w1, w2, add_w, del_w = rk.words[0], rk.words[1], rk.words[2], rk.words[3]
-    fire, nout = rk.joint[0], rk.joint[1]
+    fire, nout, chose = rk.joint[0], rk.joint[1], rk.joint[2]
     t2 = rk.timers
     for w in range(st.n_words):
         w1[w] = words[w]
@@ -361,6 +366,7 @@ def _joint_masses(
             k = x % nout[i]
             x //= nout[i]
             e = st.world_eff0[fire[i]] + k
+            chose[i] = e
             known = known or (rk.fatal[e] and not tested)
             if nout[i] > 1:
                 p *= _outcome_p(st.world_thr, fire[i], k)
@@ -373,24 +379,20 @@ def _joint_masses(
             continue
         declared = known or is_dead_end(st, w2)
         if not declared:
-            if not (proven and rk.proven[0]):
+            if not tested:
                 continue
             # the timers after the round: the ended ones and the deleted ones gone, the
             # started ones at their length (the longest, where two rules start one)
             for s in range(T):
                 t2[s] = 0.0 if _ends_next(st, words, timers, s, wait) else timers[s]
-            x = c
             for i in range(m):
-                e = st.world_eff0[fire[i]] + x % nout[i]
-                x //= nout[i]
+                e = chose[i]
                 for y in range(st.tdel_ptr[e], st.tdel_ptr[e + 1]):
                     t2[st.tdel[y]] = 0.0
                 for y in range(st.st_ptr[e], st.st_ptr[e + 1]):
                     t2[st.st_slot[y]] = 0.0
-            x = c
             for i in range(m):
-                e = st.world_eff0[fire[i]] + x % nout[i]
-                x //= nout[i]
+                e = chose[i]
                 for y in range(st.st_ptr[e], st.st_ptr[e + 1]):
                     t2[st.st_slot[y]] = max(t2[st.st_slot[y]], st.st_dur[y])
             unpack(st, w2, t2, facts, ftimers)
