@@ -32,9 +32,10 @@ end (an unseen kitchen: 0.40 of 30 episodes, 1.00 now; docs/planners.md).
 sample, and the max over a node's decisions then picks the decision whose samples missed
 it. With the risk valued, the part of each WAIT's outcome that is known is counted
 exactly instead: before a WAIT of the sample, ``q`` (the chance that the activities it
-ends end in a dead end) and their value ``V_dead`` come from the rules' probabilities;
-the sample adds ``q · V_dead``, goes on with weight ``1 - q``, and an end drawn as a dead
-end is redrawn (up to :data:`RETRIES` times), so the sample follows the rest of the
+ends end in a declared dead end, or in an outcome known fatal: :mod:`relplan.plan.fatal`)
+and their value ``V_dead`` come from the rules' probabilities; the sample adds
+``q · V_dead``, goes on with weight ``1 - q``, and an end drawn as such a dead end is
+redrawn (up to :data:`RETRIES` times), so the sample follows the rest of the
 distribution. A WAIT valued as the decision itself does the same through its samples
 that did not end in a dead end (and keeps ``q`` for :func:`.backup.chance_value`).
 
